@@ -1,0 +1,41 @@
+# Set-up, demo and tests. Every target creates/uses the local virtual environment .venv.
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+
+.PHONY: setup demo test test-all lint format bench clean
+
+setup: $(STAMP)
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e ".[test,dask,plot]"
+	touch $(STAMP)
+
+demo: $(STAMP)
+	mkdir -p out
+	$(VENV)/bin/membrane-nb run demo -o out/demo.nc --force
+
+test: $(STAMP)
+	$(VENV)/bin/ruff check membrane_nb tests benchmarks
+	$(PY) -m pytest -q
+
+test-all: $(STAMP)
+	$(PY) -m pytest -q -m "validate or not validate"
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check membrane_nb tests benchmarks
+	$(VENV)/bin/ruff format --check membrane_nb tests benchmarks
+
+format: $(STAMP)
+	$(VENV)/bin/ruff format membrane_nb tests benchmarks
+	$(VENV)/bin/ruff check --fix membrane_nb tests benchmarks
+
+bench: $(STAMP)
+	$(PY) benchmarks/throughput.py
+
+clean:
+	rm -rf out .pytest_cache
+	find . -name __pycache__ -prune -exec rm -rf {} +

@@ -1,0 +1,85 @@
+"""Command line: ``membrane-nb run | scenes``. argparse only; the work is done elsewhere."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, exit 2, like every other input error
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="membrane-nb", description="Heterogeneous elastic membrane model of collective cell migration.")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    r = sub.add_parser("run", help="run a scene and write one netCDF file")
+    r.add_argument("scene", nargs="?", default="demo", help="built-in scene name or YAML path (default: demo)")
+    r.add_argument("-o", "--output", help="netCDF file to write (default: SCENE.nc)")
+    r.add_argument(
+        "--set",
+        dest="sets",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scene key, e.g. --set run.dt=0.05 (repeatable)",
+    )
+    r.add_argument("--force", action="store_true", help="overwrite an existing output file")
+    r.add_argument("--progress", action="store_true", help="show a progress bar")
+    sub.add_parser("scenes", help="list the built-in scenes")
+    return p
+
+
+def _run(args) -> int:
+    from .api import run
+    from .io import check_writable, write_netcdf
+    from .scene import load_scene, parse_assignment
+    from .stats import summary_lines
+
+    overrides = dict(parse_assignment(s) for s in args.sets)
+    scene = load_scene(args.scene, overrides)
+    out = Path(args.output) if args.output else Path(f"{scene.name}.nc")
+    check_writable(out, force=args.force)
+    ds = run(args.scene, overrides, progress=args.progress)
+    write_netcdf(ds, out, force=args.force)
+    for line in summary_lines(ds):
+        print(line)
+    print(f"wrote {out}")
+    return 0
+
+
+def _scenes() -> int:
+    from .scene import builtin_names, describe
+
+    names = builtin_names()
+    width = max(len(n) for n in names)
+    for n in names:
+        print(f"{n:<{width}}  {describe(n)}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``membrane-nb`` and ``python -m membrane_nb``; returns the exit status."""
+    from .engine import DivergenceError
+    from .params import SceneError
+
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == "run":
+            return _run(args)
+        return _scenes()
+    except SceneError as exc:
+        where = getattr(args, "scene", None)
+        print(f"membrane-nb: error: {where}: {exc}" if where else f"membrane-nb: error: {exc}", file=sys.stderr)
+        return 2
+    except (FileExistsError, FileNotFoundError, PermissionError, IsADirectoryError) as exc:
+        print(f"membrane-nb: error: {exc}", file=sys.stderr)
+        return 2
+    except DivergenceError as exc:
+        print(f"membrane-nb: error: {exc}; nothing was written", file=sys.stderr)
+        return 3
+    except KeyboardInterrupt:
+        print("membrane-nb: interrupted; nothing was written", file=sys.stderr)
+        return 130

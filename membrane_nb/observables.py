@@ -1,0 +1,197 @@
+"""The observable registry: every recorded variable declared once.
+
+Each :class:`Variable` has its dims, units and long name; each observable
+(a scene key under ``observe:``) lists the variables it produces. ``io`` builds
+datasets from this registry and the tests check datasets against it.
+
+Units are those of the model: length a0, time t0, force f0 (see
+``docs/model.md``); ``"1"`` marks a dimensionless quantity. The functions below
+are NumPy reductions evaluated at observation times only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One dataset variable: name, dims, units and long name."""
+
+    name: str
+    dims: tuple[str, ...]
+    units: str
+    long_name: str
+
+    def __post_init__(self) -> None:
+        if not self.units:
+            raise ValueError(f"variable {self.name} has no units")
+
+
+def time_dim(observable: str) -> str:
+    """Name of the time coordinate of one observable group."""
+    return f"t_{observable}"
+
+
+_R = "realization"
+
+VARIABLES: dict[str, Variable] = {
+    v.name: v
+    for v in (
+        Variable("vx_row", (_R, time_dim("row_velocity"), "row"), "a0/t0", "mean x velocity of the row <V_X>_n"),
+        Variable(
+            "phi",
+            (_R, time_dim("order_parameter"), "row"),
+            "1",
+            "local order parameter phi_n = -<V_X>_n / <|V|>_n",
+        ),
+        Variable("Phi", (_R, time_dim("order_parameter")), "1", "global order parameter Phi = mean over rows of phi_n"),
+        Variable(
+            "traction",
+            (_R, time_dim("traction"), "layer", "column", "component"),
+            "f0",
+            "traction T = -(net spring force) on the cells of a layer",
+        ),
+        Variable(
+            "cvv",
+            (time_dim("velocity_correlation"), "direction", "lag"),
+            "1",
+            "velocity correlation <v(0).v(lag)> / <v^2> over the strip and realizations",
+        ),
+        Variable("cvv_pairs", ("direction", "lag"), "1", "number of cell pairs per realization behind each cvv value"),
+        Variable("position", (_R, time_dim("snapshot"), "cell", "component"), "a0", "cell position R"),
+        Variable("velocity", (_R, time_dim("snapshot"), "cell", "component"), "a0/t0", "cell velocity V"),
+        Variable("bond_cell", ("bond", "end"), "1", "flat cell index of each end of a bond"),
+        Variable("kappa", (_R, "bond"), "f0/a0", "bond stiffness kappa_ij"),
+        Variable("rest_length", (_R, "bond"), "a0", "bond rest length a0_ij"),
+        Variable("position0", (_R, "cell", "component"), "a0", "equilibrium position (after the epsilon shift)"),
+    )
+}
+
+OBSERVABLES: dict[str, tuple[str, ...]] = {
+    "row_velocity": ("vx_row",),
+    "order_parameter": ("phi", "Phi"),
+    "traction": ("traction",),
+    "velocity_correlation": ("cvv", "cvv_pairs"),
+    "snapshot": ("position", "velocity"),
+    "network": ("bond_cell", "kappa", "rest_length", "position0"),
+}
+
+DIRECTIONS = ("y", "diag_p", "diag_m")
+
+
+def row_velocity(v: np.ndarray) -> np.ndarray:
+    """Mean V_X of every row.
+
+    Parameters
+    ----------
+    v : (R, 2, N, N) float [a0/t0]
+
+    Returns
+    -------
+    (R, N) float64 [a0/t0]
+    """
+    return v[:, 0].mean(axis=2, dtype=np.float64)
+
+
+def order_parameter(v: np.ndarray, zero_below: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """phi_n = -<V_X>_n / <|V|>_n per row and Phi = mean_n phi_n.
+
+    A row whose velocities are all zero has phi_n = 0.
+
+    Parameters
+    ----------
+    v : (R, 2, N, N) float [a0/t0]
+    zero_below : float, optional
+        The paper's rule, read literally: cells with -V_X < zero_below get
+        V = 0 before the averages. Off (None) by default, see docs/model.md.
+
+    Returns
+    -------
+    phi : (R, N) float64
+    Phi : (R,) float64
+    """
+    vx = v[:, 0].astype(np.float64)
+    vy = v[:, 1].astype(np.float64)
+    if zero_below is not None:
+        keep = -vx >= zero_below
+        vx = np.where(keep, vx, 0.0)
+        vy = np.where(keep, vy, 0.0)
+    num = -vx.mean(axis=2)
+    den = np.hypot(vx, vy).mean(axis=2)
+    phi = np.divide(num, den, out=np.zeros_like(num), where=den > 0)
+    return phi, phi.mean(axis=1)
+
+
+def traction(f_spring: np.ndarray, layers) -> np.ndarray:
+    """T = -F_spring on the given layers.
+
+    Parameters
+    ----------
+    f_spring : (R, 2, N, N) float [f0]
+    layers : sequence of int
+
+    Returns
+    -------
+    (R, layer, column, component) float64 [f0]
+    """
+    t = -f_spring[:, :, list(layers), :].astype(np.float64)
+    return np.moveaxis(t, 1, 3)
+
+
+def diagonal_columns(N: int, rows: np.ndarray, cols: np.ndarray, family: int) -> np.ndarray:
+    """Column reached from (rows, cols) after one bond of ``family`` (0: a, 1: b) into the next row."""
+    off = np.where(rows % 2 == 0, -1, 0)
+    return (cols + off + family) % N
+
+
+def velocity_correlation(v: np.ndarray, rows: tuple[int, int], max_lag: int) -> tuple[np.ndarray, np.ndarray]:
+    """C_vv(lag) along Y and along both bond diagonals.
+
+    C(k) = <v(c) . v(c + k)> / <v^2>, averaged over cells c of the strip of
+    rows [first, last] (both included) and over realizations; ``c + k`` is k
+    cells further along Y (periodic), or k bonds further along the b (diag_p,
+    Y increasing) or a (diag_m, Y decreasing) diagonal, which must stay in the
+    strip. Velocities are used as they are (no mean subtracted).
+
+    Parameters
+    ----------
+    v : (R, 2, N, N) float [a0/t0]
+    rows : (first, last)
+    max_lag : int
+
+    Returns
+    -------
+    cvv : (3, max_lag + 1) float64
+    pairs : (3, max_lag + 1) int64, pairs per realization behind each value
+    """
+    lo, hi = rows
+    N = v.shape[-1]
+    strip = v[:, :, lo : hi + 1, :].astype(np.float64)  # (R, 2, S, N)
+    S = hi - lo + 1
+    v2 = (strip**2).sum(axis=1).mean()
+    out = np.zeros((3, max_lag + 1))
+    pairs = np.zeros((3, max_lag + 1), dtype=np.int64)
+    for k in range(max_lag + 1):
+        shifted = np.roll(strip, -k, axis=3)
+        out[0, k] = (strip * shifted).sum(axis=1).mean()
+        pairs[0, k] = S * N
+    nrow = np.arange(lo, hi + 1)[:, None] * np.ones((1, N), dtype=np.int64)
+    for d, family in ((1, 1), (2, 0)):
+        col = np.broadcast_to(np.arange(N), (S, N)).copy()
+        row = nrow.copy()
+        for k in range(max_lag + 1):
+            ok = row <= hi
+            if not ok.any():
+                break
+            i0 = np.nonzero(ok)
+            end = v[:, :, row[ok], col[ok]].astype(np.float64)  # (R, 2, P)
+            start = strip[:, :, i0[0], i0[1]]
+            out[d, k] = (start * end).sum(axis=1).mean()
+            pairs[d, k] = ok.sum()
+            col = np.where(ok, diagonal_columns(N, row, col, family), col)
+            row = row + 1
+    cvv = out / v2 if v2 > 0 else np.zeros_like(out)
+    return cvv, pairs
