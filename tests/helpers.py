@@ -1,0 +1,35 @@
+"""Glue between the engine's (R, 2, N, N) layout and the reference's (cells, 2) layout."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from membrane_nb.engine import Ensemble
+from membrane_nb.kernels._jit import kernel_errstate
+from membrane_nb.kernels.counter_rng import fill_normal_pairs
+
+
+def cells(a: np.ndarray) -> np.ndarray:
+    """(2, N, N) -> (N*N, 2)."""
+    return a.reshape(2, -1).T.copy()
+
+
+def absolute(ens: Ensemble, r: int) -> np.ndarray:
+    """(N*N, 2) absolute positions of realization r."""
+    return cells(ens.positions()[r])
+
+
+def per_bond(x, R: int, B: int) -> np.ndarray:
+    """Per-bond parameter as (R, B) float64 whether stored as array or scalar."""
+    if isinstance(x, np.ndarray):
+        return x.reshape(R, -1).astype(np.float64)
+    return np.full((R, B), float(x))
+
+
+def engine_normals(ens: Ensemble, r: int, step: int) -> np.ndarray:
+    """(N*N, 2) the standard normals the engine draws for realization r at a step."""
+    N = ens.scene.model.N
+    out = np.empty((N * N, 2))
+    with kernel_errstate():
+        fill_normal_pairs(ens.keys[r], step * N * N, out)
+    return out
