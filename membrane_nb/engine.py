@@ -102,6 +102,8 @@ class Ensemble:
         self.record_times: dict[str, list[float]] = defaultdict(list)
         self.kernel_seconds = 0.0
         self.kernel_steps = 0
+        self._observed: set[int] = set()  # steps whose observations are recorded
+        self._piv_saved: dict[int, np.ndarray] = {}  # PIV start states waiting for their end step
 
     # -- dynamics ---------------------------------------------------------
     @property
@@ -190,12 +192,21 @@ class Ensemble:
                     piv_base[s - tau_steps] = s
         return at, piv_base, tau_steps
 
-    def run(self, progress: bool = False) -> RunResult:
-        """Run from the current step to ``t_end`` and record the scene's observables."""
+    def run(self, progress: bool = False, stop_step: int | None = None) -> RunResult:
+        """Run from the current step to ``t_end`` and record the scene's observables.
+
+        Parameters
+        ----------
+        progress : bool
+            Show a tqdm bar over steps.
+        stop_step : int, optional
+            Stop after this step instead (observations up to it are recorded),
+            for example to write a check-point and continue later.
+        """
         at, piv_base, tau_steps = self._schedule()
-        end = self.scene.run.n_steps
-        stops = sorted({s for s in list(at) + list(piv_base) + [end] if s >= self.step})
-        saved: dict[int, np.ndarray] = {}
+        end = self.scene.run.n_steps if stop_step is None else min(stop_step, self.scene.run.n_steps)
+        stops = sorted({s for s in list(at) + list(piv_base) + [end] if self.step <= s <= end})
+        saved: dict[int, np.ndarray] = dict(self._piv_saved)
         bar = None
         if progress:
             from tqdm import tqdm
@@ -210,8 +221,10 @@ class Ensemble:
                     bar.update(self.step - before)
             if s in piv_base:
                 saved[piv_base[s]] = self.u.astype(np.float64)
-            if s in at:
+            if s in at and s not in self._observed:
                 self._observe(at[s], saved.pop(s, None), tau_steps)
+                self._observed.add(s)
+        self._piv_saved = saved
         if bar is not None:
             bar.close()
         return self.result(wall=time.perf_counter() - wall0)
@@ -310,6 +323,9 @@ class Ensemble:
             arrays[f"rec:{var}"] = np.stack(items)
         for name, ts in self.record_times.items():
             arrays[f"time:{name}"] = np.asarray(ts, dtype=np.float64)
+        arrays["observed"] = np.array(sorted(self._observed), dtype=np.int64)
+        for s, u in self._piv_saved.items():
+            arrays[f"piv:{s}"] = u
         tmp = path.with_name(path.name + ".part")
         with open(tmp, "wb") as fh:
             np.savez(fh, **arrays)
@@ -325,8 +341,12 @@ class Ensemble:
             self.status[...] = z["status"]
             self.records = defaultdict(list)
             self.record_times = defaultdict(list)
+            self._observed = set(int(s) for s in z["observed"])
+            self._piv_saved = {}
             for key in z.files:
-                if key.startswith("rec:"):
+                if key.startswith("piv:"):
+                    self._piv_saved[int(key[4:])] = z[key]
+                elif key.startswith("rec:"):
                     self.records[key[4:]] = list(z[key])
                 elif key.startswith("time:"):
                     self.record_times[key[5:]] = [float(t) for t in z[key]]

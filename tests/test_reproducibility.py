@@ -1,0 +1,107 @@
+"""One seed, one dataset: across thread counts, JIT on/off, batching, restarts."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from membrane_nb.engine import Ensemble
+
+from .conftest import tiny_scene
+
+SCENE = {
+    "model": {"N": 6, "drive": "pm", "xi": 3.0, "sigma": 0.2, "kappa": [0.25, 0.75], "epsilon": 0.2, "delta": 0.1},
+    "run": {"t_end": 2.0, "dt": 0.1, "realizations": 3, "seed": 99},
+    "observe": {
+        "row_velocity": {"times": [1.0, 2.0]},
+        "order_parameter": {"every": 0.5},
+        "traction": {"layers": [1, 2], "times": [2.0]},
+        "velocity_correlation": {"rows": [1, 4], "times": [2.0], "max_lag": 3},
+        "snapshot": {"times": [2.0]},
+        "network": True,
+    },
+}
+
+_SCRIPT = """
+import json, sys
+import numpy as np
+import membrane_nb
+scene = json.loads(sys.argv[1]); over = json.loads(sys.argv[2])
+ds = membrane_nb.run(scene, over, include_timing=False)
+np.savez(sys.argv[3], **{k: ds[k].values for k in ds.data_vars})
+"""
+
+
+def _run_in_subprocess(tmp_path, name, env_extra, overrides):
+    out = tmp_path / f"{name}.npz"
+    env = {**os.environ, **env_extra}
+    subprocess.run([sys.executable, "-c", _SCRIPT, json.dumps(SCENE), json.dumps(overrides), str(out)],
+                   check=True, env=env, timeout=600)
+    with np.load(out) as z:
+        return {k: z[k] for k in z.files}
+
+
+def _assert_same(a, b):
+    assert a.keys() == b.keys()
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
+
+@pytest.mark.parametrize("integrator", ["euler", "heun"])
+def test_bitwise_identical_on_one_and_two_threads(tmp_path, integrator):
+    over = {"run.integrator": integrator, "model.N": 12, "run.realizations": 5}
+    one = _run_in_subprocess(tmp_path, "t1", {"NUMBA_NUM_THREADS": "1"}, over)
+    two = _run_in_subprocess(tmp_path, "t2", {"NUMBA_NUM_THREADS": "2"}, over)
+    _assert_same(one, two)
+
+
+@pytest.mark.parametrize("integrator,precision", [("euler", "float64"), ("heun", "float32")])
+def test_bitwise_identical_with_jit_on_and_off(tmp_path, integrator, precision):
+    over = {"run.integrator": integrator, "run.precision": precision}
+    on = _run_in_subprocess(tmp_path, "on", {}, over)
+    off = _run_in_subprocess(tmp_path, "off", {"NUMBA_DISABLE_JIT": "1"}, over)
+    _assert_same(on, off)
+
+
+def test_realization_is_the_same_alone_or_in_a_batch():
+    batch = Ensemble(tiny_scene(**{"run.realizations": 4, "model.drive": "pm"}))
+    alone = Ensemble(tiny_scene(**{"run.realizations": 1, "run.first_realization": 2, "model.drive": "pm"}))
+    batch.advance(30)
+    alone.advance(30)
+    np.testing.assert_array_equal(batch.u[2], alone.u[0])
+    assert not np.array_equal(batch.u[1], batch.u[2])
+
+
+@pytest.mark.parametrize("integrator", ["euler", "heun"])
+def test_continued_from_checkpoint_equals_uninterrupted(tmp_path, integrator):
+    sc = tiny_scene(**{"run.t_end": 3.0, "run.integrator": integrator, "model.drive": "pm",
+                       "observe.order_parameter.every": 0.5, "observe.snapshot.times": [1.0, 3.0]})
+    full = Ensemble(sc).run()
+    ck = tmp_path / "state.npz"
+    first = Ensemble(sc)
+    first.run(stop_step=13)  # stop between observation times, after some were recorded
+    assert first.step == 13 and len(first.record_times["order_parameter"]) == 3
+    first.save_checkpoint(ck)
+    resumed = Ensemble(sc)
+    resumed.load_checkpoint(ck)
+    assert resumed.step == 13
+    res = resumed.run()
+    assert full.data.keys() == res.data.keys()
+    for k in full.data:
+        np.testing.assert_array_equal(full.data[k], res.data[k], err_msg=k)
+    for k in full.times:
+        np.testing.assert_array_equal(full.times[k], res.times[k])
+
+
+def test_different_seeds_differ_and_same_seed_repeats():
+    a = Ensemble(tiny_scene(**{"run.seed": 1}))
+    b = Ensemble(tiny_scene(**{"run.seed": 1}))
+    c = Ensemble(tiny_scene(**{"run.seed": 2}))
+    for e in (a, b, c):
+        e.advance(20)
+    np.testing.assert_array_equal(a.u, b.u)
+    assert not np.allclose(a.u, c.u)
+    assert not np.array_equal(a.kappa, c.kappa)
