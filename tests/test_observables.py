@@ -1,0 +1,129 @@
+"""Observables against direct loops, and the dataset against the registry."""
+
+import numpy as np
+import pytest
+import xarray as xr
+
+import membrane_nb
+from membrane_nb import observables as obs
+from membrane_nb.engine import DivergenceError, Ensemble
+from membrane_nb.io import open_run, write_netcdf
+
+from .conftest import tiny_scene
+
+
+def _brute_cvv(v, lo, hi, max_lag):
+    R, _, N, _ = v.shape
+    num = np.zeros((3, max_lag + 1))
+    cnt = np.zeros((3, max_lag + 1))
+    for r in range(R):
+        for n in range(lo, hi + 1):
+            for m in range(N):
+                a = v[r, :, n, m]
+                for k in range(max_lag + 1):
+                    num[0, k] += a @ v[r, :, n, (m + k) % N]
+                    cnt[0, k] += 1
+                    for d, fam in ((1, 1), (2, 0)):
+                        nn, mm = n, m
+                        for _ in range(k):
+                            mm = (mm + (-1 if nn % 2 == 0 else 0) + fam) % N
+                            nn += 1
+                        if nn <= hi:
+                            num[d, k] += a @ v[r, :, nn, mm]
+                            cnt[d, k] += 1
+    v2 = (v[:, :, lo : hi + 1] ** 2).sum(axis=1).mean()
+    return num / np.maximum(cnt, 1) / v2, cnt / R
+
+
+def test_velocity_correlation_matches_brute_force(rng):
+    v = rng.normal(size=(2, 2, 8, 8)) + np.linspace(0, 1, 8)
+    c, pairs = obs.velocity_correlation(v, (2, 7), 4)
+    ref, cnt = _brute_cvv(v, 2, 7, 4)
+    np.testing.assert_allclose(c, ref, rtol=1e-12)
+    np.testing.assert_array_equal(pairs, cnt)
+    assert c[0, 0] == pytest.approx(1.0)
+
+
+def test_diagonal_steps_follow_the_bonds():
+    from membrane_nb.lattice import Lattice
+
+    lat = Lattice(6)
+    i, j = lat.bond_cell.T
+    fam = np.tile(np.repeat([0, 1], 6), 5)
+    n, m = np.divmod(i, 6)
+    np.testing.assert_array_equal(j % 6, obs.diagonal_columns(6, n, m, fam))
+
+
+def test_order_parameter_direct(rng):
+    v = rng.normal(size=(3, 2, 5, 7))
+    v[:, 0, 2] -= 3.0
+    v[1, :, 4] = 0.0  # a row at rest
+    phi, Phi = obs.order_parameter(v)
+    for r in range(3):
+        for n in range(5):
+            vx, vy = v[r, 0, n], v[r, 1, n]
+            den = np.mean(np.sqrt(vx**2 + vy**2))
+            expect = 0.0 if den == 0 else -np.mean(vx) / den
+            assert phi[r, n] == pytest.approx(expect, rel=1e-12, abs=1e-15)
+    np.testing.assert_allclose(Phi, phi.mean(axis=1))
+    assert phi[0, 2] > 0.8
+
+
+def test_traction_is_minus_spring_force_and_drift_balances():
+    sc = tiny_scene(**{"model.delta": 0.2, "observe.traction.layers": [1, 3], "observe.traction.times": [0.5]})
+    res = Ensemble(sc).run()
+    e2 = Ensemble(sc)  # the same realizations, stopped at the observation time t = 0.5
+    e2.advance(5)
+    f = e2.spring_forces()
+    t = res.data["traction"][:, 0]  # (R, layer, column, component)
+    np.testing.assert_array_equal(t[:, 0, :, 0], -f[:, 0, 1, :])
+    np.testing.assert_array_equal(t[:, 1, :, 1], -f[:, 1, 3, :])
+    # bulk cells (no drive, drift velocity): T = F_ave - c0 V = -F_spring
+    v = e2.drift_velocity()
+    np.testing.assert_allclose(t[:, 1, :, 0], -sc.model.c0 * v[:, 0, 3, :], rtol=1e-12)
+
+
+def _mapping(observe):
+    return {"model": {"N": 8, "kappa": [0.25, 0.75], "delta": 0.1}, "run": {"t_end": 1.0, "dt": 0.1,
+            "realizations": 2}, "observe": observe}
+
+
+def test_dataset_follows_the_registry(tmp_path):
+    ds = membrane_nb.run(_mapping({
+        "row_velocity": {"times": [0.5, 1.0]}, "order_parameter": {"every": 0.5},
+        "traction": {"layers": [1], "times": [1.0]},
+        "velocity_correlation": {"rows": [2, 5], "times": [1.0], "max_lag": 3},
+        "snapshot": {"times": [1.0]}, "network": True,
+    }))
+    for name, spec in obs.VARIABLES.items():
+        assert name in ds, name
+        assert ds[name].dims == spec.dims
+        assert ds[name].attrs["units"] == spec.units and ds[name].attrs["long_name"]
+    assert np.isfinite(ds["phi"]).all() and ds.sizes["t_order_parameter"] == 3
+    for key in ("seed", "scene_yaml", "membrane_nb_version", "numba_version"):
+        assert key in ds.attrs
+    assert list(ds.component.values) == ["x", "y"]
+    assert list(ds.direction.values) == ["y", "diag_p", "diag_m"]
+    assert ds.cell_row.values[9] == 1 and ds.cell_column.values[9] == 1
+    path = write_netcdf(ds, tmp_path / "r.nc")
+    back = open_run(path)
+    xr.testing.assert_identical(back, ds)
+
+
+def test_only_requested_observables_are_recorded():
+    ds = membrane_nb.run(_mapping({"order_parameter": {"times": [1.0]}}))
+    assert set(ds.data_vars) == {"phi", "Phi"}
+
+
+def test_piv_velocity_approaches_drift_velocity_in_the_noise_free_bulk():
+    base = {"model.sigma": 0.0, "model.delta": 0.0, "run.t_end": 20.0, "run.dt": 0.05,
+            "observe.row_velocity.times": [20.0]}
+    drift = Ensemble(tiny_scene(**base)).run().data["vx_row"]
+    piv = Ensemble(tiny_scene(**base, **{"observe.velocity": "piv", "observe.piv_interval": 0.05})).run()
+    np.testing.assert_allclose(piv.data["vx_row"], drift, rtol=0.02, atol=1e-6)
+
+
+def test_divergence_is_reported_with_realization_step_and_time():
+    sc = tiny_scene(**{"run.dt": 8.0, "run.allow_unstable_dt": True, "run.t_end": 800.0, "model.kappa": 1.0})
+    with pytest.raises(DivergenceError, match=r"realization \d+ diverged .* at step \d+, t = "):
+        Ensemble(sc).run()

@@ -1,0 +1,117 @@
+"""Scenes: built-ins, overrides, validation messages, and the command line on bad input."""
+
+import subprocess
+import sys
+
+import pytest
+import xarray as xr
+
+from membrane_nb.params import SceneError
+from membrane_nb.scene import builtin_names, load_scene
+
+FIGURES = ["fig2-ldm", "fig2-pm", "fig3-homogeneous", "fig3-heterogeneous", "fig4-eps015", "fig4-eps045",
+           "fig5-swirls"]
+
+
+def test_builtin_scenes_load_with_paper_parameters():
+    assert set(FIGURES) | {"demo"} <= set(builtin_names())
+    for name in FIGURES:
+        sc = load_scene(name)
+        m = sc.model
+        assert (m.N, m.c0, m.F0, m.sigma, m.a0) == (128, 10.0, 1.0, 0.2, 1.0)
+    assert load_scene("fig2-pm").model.xi == 5.0 and load_scene("fig2-pm").model.drive == "pm"
+    assert load_scene("fig4-eps045").model.kappa == (1.0, 1.0) and load_scene("fig4-eps045").model.epsilon == 0.45
+    assert load_scene("fig5-swirls").model.delta == 0.45
+    assert load_scene("fig3-heterogeneous").observe.traction.layers == (18, 19)
+
+
+def test_overrides_dotted_and_bare():
+    sc = load_scene("demo", {"model.c0": 7, "run.dt": 0.05, "N": 16})
+    assert sc.model.c0 == 7.0 and sc.run.dt == 0.05 and sc.model.N == 16
+    assert "c0: 7" in sc.text
+
+
+def test_yaml_1_1_exponent_strings_are_numbers(tmp_path):
+    p = tmp_path / "s.yaml"
+    p.write_text("model: {N: 8, F0: 1e-3}\nrun: {t_end: 1, dt: 1e-1}\n")
+    sc = load_scene(p)
+    assert sc.model.F0 == 1e-3 and sc.run.dt == 0.1
+
+
+@pytest.mark.parametrize(
+    "overrides,fragment",
+    [
+        ({"model.kapa": 1.0}, "model.kapa: unknown key; did you mean 'kappa'?"),
+        ({"model.drive": "leader"}, "model.drive: must be one of ldm, pm"),
+        ({"model.N": 1}, "model.N: must be an integer >= 2"),
+        ({"model.kappa": [0.8, 0.2]}, "model.kappa"),
+        ({"model.epsilon": 0.5}, "model.epsilon"),
+        ({"run.dt": 5.0}, "run.dt: 5 exceeds the stability bound c0/(4 kappa_max) = 3.33333"),
+        ({"run.integrator": "rk4"}, "run.integrator: must be one of euler, heun"),
+        ({"observe.traction.layers": [200], "observe.traction.times": [1.0]}, "observe.traction.layers"),
+        ({"observe.row_velocity.times": [5000]}, "observe.row_velocity.times: time 5000 is outside"),
+        ({"observe.row_velocity.times": [0.123]}, "not a whole number of steps"),
+        ({"run.seed": -3}, "run.seed"),
+        ({"model.sigma": "lots"}, "model.sigma: expected a number"),
+    ],
+)
+def test_bad_input_names_the_key(overrides, fragment):
+    with pytest.raises(SceneError) as exc:
+        load_scene("demo", overrides)
+    assert fragment in str(exc.value)
+    assert "\n" not in str(exc.value)
+
+
+def test_dt_above_bound_accepted_with_override():
+    sc = load_scene("demo", {"run.dt": 5.0, "run.allow_unstable_dt": True})
+    assert sc.run.dt == 5.0
+
+
+def _cli(*args, cwd):
+    return subprocess.run([sys.executable, "-m", "membrane_nb", *args], capture_output=True, text=True, cwd=cwd,
+                          timeout=600)
+
+
+@pytest.mark.parametrize(
+    "args,key",
+    [
+        (["run", "demo", "--set", "model.kapa=1"], "model.kapa"),
+        (["run", "demo", "--set", "run.dt=5"], "run.dt"),
+        (["run", "nosuchscene"], "built-in"),
+        (["run", "demo", "--set", "oops"], "--set"),
+    ],
+)
+def test_cli_bad_input_one_line_exit_2_nothing_written(tmp_path, args, key):
+    p = _cli(*args, "-o", str(tmp_path / "out.nc"), cwd=tmp_path)
+    assert p.returncode == 2
+    assert "Traceback" not in p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1 and key in p.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_cli_refuses_to_overwrite_without_force(tmp_path):
+    out = tmp_path / "x.nc"
+    out.write_text("keep")
+    p = _cli("run", "demo", "--set", "N=4", "-o", str(out), cwd=tmp_path)
+    assert p.returncode == 2 and "--force" in p.stderr and out.read_text() == "keep"
+
+
+def test_cli_runs_a_scene_file_and_writes_netcdf(tmp_path):
+    scene = tmp_path / "mine.yaml"
+    scene.write_text(
+        "model: {N: 8, drive: pm}\nrun: {t_end: 2, dt: 0.1, realizations: 2}\n"
+        "observe: {order_parameter: {every: 1}, network: true}\n"
+    )
+    p = _cli("run", str(scene), "--set", "model.c0=7", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert "Phi(t)" in p.stdout
+    ds = xr.open_dataset(tmp_path / "mine.nc")
+    assert ds.sizes["realization"] == 2 and "c0: 7" in ds.attrs["scene_yaml"]
+    ds.close()
+
+
+def test_cli_lists_scenes(tmp_path):
+    p = _cli("scenes", cwd=tmp_path)
+    assert p.returncode == 0
+    for name in FIGURES:
+        assert name in p.stdout
