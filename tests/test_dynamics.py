@@ -17,9 +17,20 @@ from .reference import chain_velocity, drive_and_weight, euler, heun, spring_for
 @pytest.mark.parametrize("integrator", ["euler", "heun"])
 @pytest.mark.parametrize("drive", ["ldm", "pm"])
 def test_kernel_matches_numpy_reference_with_noise(integrator, drive):
-    sc = tiny_scene(**{"model.N": 6, "model.drive": drive, "model.xi": 2.0, "model.epsilon": 0.2,
-                       "model.delta": 0.1, "model.sigma": 0.3, "run.dt": 0.2, "run.t_end": 60.0,
-                       "run.integrator": integrator, "run.realizations": 2})
+    sc = tiny_scene(
+        **{
+            "model.N": 6,
+            "model.drive": drive,
+            "model.xi": 2.0,
+            "model.epsilon": 0.2,
+            "model.delta": 0.1,
+            "model.sigma": 0.3,
+            "run.dt": 0.2,
+            "run.t_end": 60.0,
+            "run.integrator": integrator,
+            "run.realizations": 2,
+        }
+    )
     ens = Ensemble(sc)
     m = sc.model
     lat = ens.lattice
@@ -32,8 +43,19 @@ def test_kernel_matches_numpy_reference_with_noise(integrator, drive):
     nsteps = 300
     for s in range(nsteps):
         for r in range(R):
-            pos[r] = step(pos[r], lat.bond_cell, k[r], l0[r], lat.period_y, fdrive, A, m.sigma, m.c0,
-                          sc.run.dt, engine_normals(ens, r, s))
+            pos[r] = step(
+                pos[r],
+                lat.bond_cell,
+                k[r],
+                l0[r],
+                lat.period_y,
+                fdrive,
+                A,
+                m.sigma,
+                m.c0,
+                sc.run.dt,
+                engine_normals(ens, r, s),
+            )
     ens.advance(nsteps)
     for r in range(R):
         moved = np.abs(pos[r] - absolute(Ensemble(sc), r)).max()
@@ -43,8 +65,18 @@ def test_kernel_matches_numpy_reference_with_noise(integrator, drive):
 
 @pytest.mark.parametrize("drive,far_edge", [("ldm", "free"), ("pm", "free")])
 def test_centre_of_mass_moves_at_total_force_over_c0_cells(drive, far_edge):
-    sc = tiny_scene(**{"model.N": 10, "model.drive": drive, "model.xi": 3.0, "model.sigma": 0.0,
-                       "model.epsilon": 0.3, "model.delta": 0.2, "run.dt": 0.1, "run.realizations": 2})
+    sc = tiny_scene(
+        **{
+            "model.N": 10,
+            "model.drive": drive,
+            "model.xi": 3.0,
+            "model.sigma": 0.0,
+            "model.epsilon": 0.3,
+            "model.delta": 0.2,
+            "run.dt": 0.1,
+            "run.realizations": 2,
+        }
+    )
     ens = Ensemble(sc)
     x0 = ens.positions()[:, 0].mean(axis=(1, 2))
     ens.advance(500)
@@ -54,10 +86,21 @@ def test_centre_of_mass_moves_at_total_force_over_c0_cells(drive, far_edge):
 
 
 def _chain_scene(drive, N, t_end, dt):
-    return tiny_scene(**{"model.N": N, "model.drive": drive, "model.xi": 5.0, "model.F0": 1e-4,
-                         "model.kappa": 0.5, "model.sigma": 0.0, "model.delta": 0.0, "run.dt": dt,
-                         "run.t_end": t_end, "run.realizations": 1,
-                         "observe.row_velocity.times": [100.0, t_end]})
+    return tiny_scene(
+        **{
+            "model.N": N,
+            "model.drive": drive,
+            "model.xi": 5.0,
+            "model.F0": 1e-4,
+            "model.kappa": 0.5,
+            "model.sigma": 0.0,
+            "model.delta": 0.0,
+            "run.dt": dt,
+            "run.t_end": t_end,
+            "run.realizations": 1,
+            "observe.row_velocity.times": [100.0, t_end],
+        }
+    )
 
 
 @pytest.mark.parametrize("drive", ["ldm", "pm"])
@@ -82,8 +125,10 @@ def _continuum(drive, x, t, F0, c0, k0, xi, N):
     # row n carries -F0 exp(-n/xi) = -F0' exp(-(n + 1/2)/xi) with F0' = F0 exp(1/(2 xi))
     F0p = F0 * np.exp(0.5 / xi)
     xt, tau = x / xi, k0 * t / (c0 * xi**2)
-    v = -(F0p / (2 * c0)) * np.exp(tau - xt) * (
-        1 + erf((xt - 2 * tau) / (2 * np.sqrt(tau))) + np.exp(2 * xt) * erfc((xt + 2 * tau) / (2 * np.sqrt(tau)))
+    v = (
+        -(F0p / (2 * c0))
+        * np.exp(tau - xt)
+        * (1 + erf((xt - 2 * tau) / (2 * np.sqrt(tau))) + np.exp(2 * xt) * erfc((xt + 2 * tau) / (2 * np.sqrt(tau))))
     )
     return v
 
@@ -105,8 +150,16 @@ def test_linear_regime_matches_continuum_formula_with_half_row_mirror(drive):
 @pytest.mark.parametrize("drive", ["ldm", "pm"])
 def test_noise_variance_of_one_step_from_rest(drive):
     N, R = 16, 64
-    sc_overrides = {"model.N": N, "model.drive": drive, "model.xi": 4.0, "model.F0": 0.0, "model.sigma": 0.3,
-                    "model.delta": 0.0, "run.dt": 0.2, "run.realizations": R}
+    sc_overrides = {
+        "model.N": N,
+        "model.drive": drive,
+        "model.xi": 4.0,
+        "model.F0": 0.0,
+        "model.sigma": 0.3,
+        "model.delta": 0.0,
+        "run.dt": 0.2,
+        "run.realizations": R,
+    }
     sc = tiny_scene(**sc_overrides)
     ens = Ensemble(sc)
     ens.advance(1)
@@ -146,8 +199,17 @@ def _scipy_solution(sc, t_end):
 @pytest.mark.parametrize("integrator,order", [("euler", 1), ("heun", 2)])
 def test_convergence_order_against_scipy(integrator, order):
     t_end = 4.0
-    base = {"model.N": 6, "model.sigma": 0.0, "model.epsilon": 0.3, "model.delta": 0.2, "model.kappa": [0.5, 1.5],
-            "model.c0": 1.0, "run.t_end": t_end, "run.realizations": 1, "run.integrator": integrator}
+    base = {
+        "model.N": 6,
+        "model.sigma": 0.0,
+        "model.epsilon": 0.3,
+        "model.delta": 0.2,
+        "model.kappa": [0.5, 1.5],
+        "model.c0": 1.0,
+        "run.t_end": t_end,
+        "run.realizations": 1,
+        "run.integrator": integrator,
+    }
     ref = _scipy_solution(tiny_scene(**base, **{"run.dt": 0.1}), t_end)
     errors = []
     for dt in (0.1, 0.05, 0.025):

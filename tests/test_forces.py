@@ -13,8 +13,16 @@ from .reference import spring_energy, spring_forces
 @pytest.mark.parametrize("precision", ["float64", "float32"])
 @pytest.mark.parametrize("kappa,epsilon", [([0.25, 0.75], 0.0), (1.0, 0.3), ([0.0, 1.0], 0.45)])
 def test_kernel_forces_match_reference(precision, kappa, epsilon):
-    sc = tiny_scene(**{"model.N": 7, "model.kappa": kappa, "model.epsilon": epsilon, "model.delta": 0.3,
-                       "run.precision": precision, "run.realizations": 3})
+    sc = tiny_scene(
+        **{
+            "model.N": 7,
+            "model.kappa": kappa,
+            "model.epsilon": epsilon,
+            "model.delta": 0.3,
+            "run.precision": precision,
+            "run.realizations": 3,
+        }
+    )
     ens = Ensemble(sc)
     R, B = 3, ens.lattice.n_bonds
     k = per_bond(ens.disorder.kappa, R, B)
@@ -41,8 +49,10 @@ def test_force_is_minus_energy_gradient(rng):
             p, q = pos.copy(), pos.copy()
             p[c, a] += h
             q[c, a] -= h
-            grad[c, a] = (spring_energy(p, ens.lattice.bond_cell, k, l0, ens.lattice.period_y)
-                          - spring_energy(q, ens.lattice.bond_cell, k, l0, ens.lattice.period_y)) / (2 * h)
+            grad[c, a] = (
+                spring_energy(p, ens.lattice.bond_cell, k, l0, ens.lattice.period_y)
+                - spring_energy(q, ens.lattice.bond_cell, k, l0, ens.lattice.period_y)
+            ) / (2 * h)
     np.testing.assert_allclose(f, -grad, atol=1e-8)
     assert np.abs(f).max() > 1e-2  # the configuration is really strained
 

@@ -84,17 +84,26 @@ def test_traction_is_minus_spring_force_and_drift_balances():
 
 
 def _mapping(observe):
-    return {"model": {"N": 8, "kappa": [0.25, 0.75], "delta": 0.1}, "run": {"t_end": 1.0, "dt": 0.1,
-            "realizations": 2}, "observe": observe}
+    return {
+        "model": {"N": 8, "kappa": [0.25, 0.75], "delta": 0.1},
+        "run": {"t_end": 1.0, "dt": 0.1, "realizations": 2},
+        "observe": observe,
+    }
 
 
 def test_dataset_follows_the_registry(tmp_path):
-    ds = membrane_nb.run(_mapping({
-        "row_velocity": {"times": [0.5, 1.0]}, "order_parameter": {"every": 0.5},
-        "traction": {"layers": [1], "times": [1.0]},
-        "velocity_correlation": {"rows": [2, 5], "times": [1.0], "max_lag": 3},
-        "snapshot": {"times": [1.0]}, "network": True,
-    }))
+    ds = membrane_nb.run(
+        _mapping(
+            {
+                "row_velocity": {"times": [0.5, 1.0]},
+                "order_parameter": {"every": 0.5},
+                "traction": {"layers": [1], "times": [1.0]},
+                "velocity_correlation": {"rows": [2, 5], "times": [1.0], "max_lag": 3},
+                "snapshot": {"times": [1.0]},
+                "network": True,
+            }
+        )
+    )
     for name, spec in obs.VARIABLES.items():
         assert name in ds, name
         assert ds[name].dims == spec.dims
@@ -116,8 +125,13 @@ def test_only_requested_observables_are_recorded():
 
 
 def test_piv_velocity_approaches_drift_velocity_in_the_noise_free_bulk():
-    base = {"model.sigma": 0.0, "model.delta": 0.0, "run.t_end": 20.0, "run.dt": 0.05,
-            "observe.row_velocity.times": [20.0]}
+    base = {
+        "model.sigma": 0.0,
+        "model.delta": 0.0,
+        "run.t_end": 20.0,
+        "run.dt": 0.05,
+        "observe.row_velocity.times": [20.0],
+    }
     drift = Ensemble(tiny_scene(**base)).run().data["vx_row"]
     piv = Ensemble(tiny_scene(**base, **{"observe.velocity": "piv", "observe.piv_interval": 0.05})).run()
     np.testing.assert_allclose(piv.data["vx_row"], drift, rtol=0.02, atol=1e-6)

@@ -38,8 +38,12 @@ np.savez(sys.argv[3], **{k: ds[k].values for k in ds.data_vars})
 def _run_in_subprocess(tmp_path, name, env_extra, overrides):
     out = tmp_path / f"{name}.npz"
     env = {**os.environ, **env_extra}
-    subprocess.run([sys.executable, "-c", _SCRIPT, json.dumps(SCENE), json.dumps(overrides), str(out)],
-                   check=True, env=env, timeout=600)
+    subprocess.run(
+        [sys.executable, "-c", _SCRIPT, json.dumps(SCENE), json.dumps(overrides), str(out)],
+        check=True,
+        env=env,
+        timeout=600,
+    )
     with np.load(out) as z:
         return {k: z[k] for k in z.files}
 
@@ -77,8 +81,15 @@ def test_realization_is_the_same_alone_or_in_a_batch():
 
 @pytest.mark.parametrize("integrator", ["euler", "heun"])
 def test_continued_from_checkpoint_equals_uninterrupted(tmp_path, integrator):
-    sc = tiny_scene(**{"run.t_end": 3.0, "run.integrator": integrator, "model.drive": "pm",
-                       "observe.order_parameter.every": 0.5, "observe.snapshot.times": [1.0, 3.0]})
+    sc = tiny_scene(
+        **{
+            "run.t_end": 3.0,
+            "run.integrator": integrator,
+            "model.drive": "pm",
+            "observe.order_parameter.every": 0.5,
+            "observe.snapshot.times": [1.0, 3.0],
+        }
+    )
     full = Ensemble(sc).run()
     ck = tmp_path / "state.npz"
     first = Ensemble(sc)

@@ -9,8 +9,7 @@ import xarray as xr
 from membrane_nb.params import SceneError
 from membrane_nb.scene import builtin_names, load_scene
 
-FIGURES = ["fig2-ldm", "fig2-pm", "fig3-homogeneous", "fig3-heterogeneous", "fig4-eps015", "fig4-eps045",
-           "fig5-swirls"]
+FIGURES = ["fig2-ldm", "fig2-pm", "fig3-homogeneous", "fig3-heterogeneous", "fig4-eps015", "fig4-eps045", "fig5-swirls"]
 
 
 def test_builtin_scenes_load_with_paper_parameters():
@@ -68,8 +67,9 @@ def test_dt_above_bound_accepted_with_override():
 
 
 def _cli(*args, cwd):
-    return subprocess.run([sys.executable, "-m", "membrane_nb", *args], capture_output=True, text=True, cwd=cwd,
-                          timeout=600)
+    return subprocess.run(
+        [sys.executable, "-m", "membrane_nb", *args], capture_output=True, text=True, cwd=cwd, timeout=600
+    )
 
 
 @pytest.mark.parametrize(

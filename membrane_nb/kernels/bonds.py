@@ -11,7 +11,9 @@ difference of displacements, never a difference of large absolute positions.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
+from numba.extending import overload
 
 from ._jit import jit, pick
 
@@ -94,28 +96,126 @@ def pair_forces(ux, uy, kap, rest, n, h, tiny, ax, ay, bx, by):
 
 
 @jit(inline="always")
-def add_upper(ax, ay, bx, by, fx, fy):
-    """fx, fy += force of the pair's bonds on their upper (row n) ends."""
-    for m in range(fx.shape[0]):
-        fx[m] += ax[m] + bx[m]
-        fy[m] += ay[m] + by[m]
+def _total(drive_n, a, b, p, q):
+    return drive_n + a + b - p - q
 
 
 @jit(inline="always")
-def add_lower(n, ax, ay, bx, by, fx, fy):
-    """fx, fy -= force of pair n's bonds on their lower (row n + 1) ends."""
-    N = fx.shape[0]
-    if n % 2 == 0:
-        # cell j of row n + 1 is the a-partner of m = j + 1 and the b-partner of m = j
-        for j in range(N - 1):
-            fx[j] -= ax[j + 1] + bx[j]
-            fy[j] -= ay[j + 1] + by[j]
-        fx[N - 1] -= ax[0] + bx[N - 1]
-        fy[N - 1] -= ay[0] + by[N - 1]
+def _advance(x, c, f, w):
+    return x + c * f + w
+
+
+# The fused row loops below index one (2, 4, N) array ``pairs`` (bond forces
+# of the pair below row n at pairs[n % 2], of the pair above at
+# pairs[(n - 1) % 2]) and the whole state array, instead of ten separate row
+# views: LLVM then needs a single runtime alias check and the loops vectorise.
+
+
+@jit(inline="always")
+def row_force(n, N, pairs, drive_n, out, c_out):
+    """out[c_out, n, :] (x) and out[c_out + 1, n, :] (y) = total force on row n, one pass.
+
+    Total force = drive + bonds of pair (n, n + 1) - bonds of pair (n - 1, n)
+    at the columns where they end on row n. ``pairs[n % 2]`` must be zero for
+    the last row and ``pairs[(n - 1) % 2]`` zero for row 0.
+    """
+    c = n % 2
+    p = 1 - c
+    zero = drive_n - drive_n
+    if c == 1:
+        # pair n - 1 is even: cell m of row n ends bond a of (n - 1, m + 1) and bond b of (n - 1, m)
+        for m in range(N - 1):
+            out[c_out, n, m] = _total(drive_n, pairs[c, 0, m], pairs[c, 2, m], pairs[p, 0, m + 1], pairs[p, 2, m])
+            out[c_out + 1, n, m] = _total(zero, pairs[c, 1, m], pairs[c, 3, m], pairs[p, 1, m + 1], pairs[p, 3, m])
+        m = N - 1
+        out[c_out, n, m] = _total(drive_n, pairs[c, 0, m], pairs[c, 2, m], pairs[p, 0, 0], pairs[p, 2, m])
+        out[c_out + 1, n, m] = _total(zero, pairs[c, 1, m], pairs[c, 3, m], pairs[p, 1, 0], pairs[p, 3, m])
     else:
-        # cell j of row n + 1 is the a-partner of m = j and the b-partner of m = j - 1
-        fx[0] -= ax[0] + bx[N - 1]
-        fy[0] -= ay[0] + by[N - 1]
-        for j in range(1, N):
-            fx[j] -= ax[j] + bx[j - 1]
-            fy[j] -= ay[j] + by[j - 1]
+        # pair n - 1 is odd (or absent): cell m ends bond a of (n - 1, m) and bond b of (n - 1, m - 1)
+        for m in range(1, N):
+            out[c_out, n, m] = _total(drive_n, pairs[c, 0, m], pairs[c, 2, m], pairs[p, 0, m], pairs[p, 2, m - 1])
+            out[c_out + 1, n, m] = _total(zero, pairs[c, 1, m], pairs[c, 3, m], pairs[p, 1, m], pairs[p, 3, m - 1])
+        out[c_out, n, 0] = _total(drive_n, pairs[c, 0, 0], pairs[c, 2, 0], pairs[p, 0, 0], pairs[p, 2, N - 1])
+        out[c_out + 1, n, 0] = _total(zero, pairs[c, 1, 0], pairs[c, 3, 0], pairs[p, 1, 0], pairs[p, 3, N - 1])
+
+
+@jit(inline="always")
+def row_step(n, N, pairs, drive_n, c, w, u, limit):
+    """Fused Euler update of row n of ``u`` (2, N, N): u += c * (total force) + w, one pass.
+
+    ``w`` is the (2, N) noise displacement of the row, or the scalar 0 for a
+    row without noise (a separate compiled specialisation). Returns True when
+    a new value is non-finite or beyond ``limit``.
+    """
+    k = n % 2
+    p = 1 - k
+    zero = drive_n - drive_n
+    bad = False
+    if k == 1:
+        for m in range(N - 1):
+            x = _advance(
+                u[0, n, m],
+                c,
+                _total(drive_n, pairs[k, 0, m], pairs[k, 2, m], pairs[p, 0, m + 1], pairs[p, 2, m]),
+                _w(w, 0, m),
+            )
+            y = _advance(
+                u[1, n, m],
+                c,
+                _total(zero, pairs[k, 1, m], pairs[k, 3, m], pairs[p, 1, m + 1], pairs[p, 3, m]),
+                _w(w, 1, m),
+            )
+            u[0, n, m] = x
+            u[1, n, m] = y
+            bad = bad | (not (abs(x) < limit)) | (not (abs(y) < limit))
+        m = N - 1
+        x = _advance(
+            u[0, n, m], c, _total(drive_n, pairs[k, 0, m], pairs[k, 2, m], pairs[p, 0, 0], pairs[p, 2, m]), _w(w, 0, m)
+        )
+        y = _advance(
+            u[1, n, m], c, _total(zero, pairs[k, 1, m], pairs[k, 3, m], pairs[p, 1, 0], pairs[p, 3, m]), _w(w, 1, m)
+        )
+    else:
+        for m in range(1, N):
+            x = _advance(
+                u[0, n, m],
+                c,
+                _total(drive_n, pairs[k, 0, m], pairs[k, 2, m], pairs[p, 0, m], pairs[p, 2, m - 1]),
+                _w(w, 0, m),
+            )
+            y = _advance(
+                u[1, n, m],
+                c,
+                _total(zero, pairs[k, 1, m], pairs[k, 3, m], pairs[p, 1, m], pairs[p, 3, m - 1]),
+                _w(w, 1, m),
+            )
+            u[0, n, m] = x
+            u[1, n, m] = y
+            bad = bad | (not (abs(x) < limit)) | (not (abs(y) < limit))
+        m = 0
+        x = _advance(
+            u[0, n, m],
+            c,
+            _total(drive_n, pairs[k, 0, m], pairs[k, 2, m], pairs[p, 0, m], pairs[p, 2, N - 1]),
+            _w(w, 0, m),
+        )
+        y = _advance(
+            u[1, n, m], c, _total(zero, pairs[k, 1, m], pairs[k, 3, m], pairs[p, 1, m], pairs[p, 3, N - 1]), _w(w, 1, m)
+        )
+    u[0, n, m] = x
+    u[1, n, m] = y
+    return bad | (not (abs(x) < limit)) | (not (abs(y) < limit))
+
+
+def _w(w, a, m):
+    """w[a, m] for a (2, N) array, w itself for a scalar."""
+    if isinstance(w, np.ndarray):
+        return w[a, m]
+    return w
+
+
+@overload(_w, inline="always")
+def _w_overload(w, a, m):
+    if isinstance(w, numba.types.Array):
+        return lambda w, a, m: w[a, m]
+    return lambda w, a, m: w

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._jit import jit, pick, pjit, prange
-from .bonds import add_lower, add_upper, pair_forces
+from .bonds import pair_forces, row_force, row_step
 from .counter_rng import normal_pair
 
 
@@ -31,33 +31,17 @@ def row_noise(key, step, n, N, amp, wx, wy):
 
 
 @jit(inline="always")
-def row_force(ux, uy, kap, rest, drive_n, n, h, tiny, cur, prev, fx, fy):
-    """Total deterministic force on row n (springs + mean drive) into fx, fy.
-
-    ``cur`` receives the bond forces of pair (n, n + 1); ``prev`` must hold
-    those of pair (n - 1, n) from the previous call.
-    """
-    N = ux.shape[0]
-    for m in range(N):
-        fx[m] = drive_n
-        fy[m] = 0
-    if n < N - 1:
-        pair_forces(ux, uy, kap, rest, n, h, tiny, cur[0], cur[1], cur[2], cur[3])
-        add_upper(cur[0], cur[1], cur[2], cur[3], fx, fy)
-    if n > 0:
-        add_lower(n - 1, prev[0], prev[1], prev[2], prev[3], fx, fy)
-
-
-@jit(inline="always")
-def _row_bad(x, y, limit):
-    bad = False
-    for m in range(x.shape[0]):
-        bad = bad | (not (abs(x[m]) < limit)) | (not (abs(y[m]) < limit))
-    return bad
+def _pair_or_zero(ux, uy, kap, rest, n, h, tiny, pairs):
+    """Bond forces of pair (n, n + 1) into ``pairs[n % 2]``, or zeros for the last row."""
+    c = n % 2
+    if n < ux.shape[0] - 1:
+        pair_forces(ux, uy, kap, rest, n, h, tiny, pairs[c, 0], pairs[c, 1], pairs[c, 2], pairs[c, 3])
+    else:
+        pairs[c] = 0
 
 
 @jit
-def euler_one(u, kap, rest, drive, amp, n_noise, n_mobile, key, step, dt_c0, h, tiny, limit, buf):
+def euler_one(u, kap, rest, drive, amp, n_noise, n_mobile, key, step, dt_c0, h, tiny, limit, pairs, w):
     """One Euler-Maruyama step of one realization, in place.
 
     u_n <- u_n + dt/c0 (F_spring + F_ave)_n + sqrt(2 sigma A_n dt)/c0 Z_n.
@@ -73,7 +57,8 @@ def euler_one(u, kap, rest, drive, amp, n_noise, n_mobile, key, step, dt_c0, h, 
     key : uint64; noise stream key of this realization
     step : int; global step index (the noise counter)
     dt_c0, h, tiny, limit : scalar
-    buf : (12, N) array; scratch
+    pairs : (2, 4, N) array; scratch for the bond forces of two row pairs
+    w : (2, N) array; scratch for one row of noise
 
     Returns
     -------
@@ -83,88 +68,62 @@ def euler_one(u, kap, rest, drive, amp, n_noise, n_mobile, key, step, dt_c0, h, 
     ux = u[0]
     uy = u[1]
     N = ux.shape[0]
-    cur = buf[0:4]
-    prev = buf[4:8]
-    fx = buf[8]
-    fy = buf[9]
-    wx = buf[10]
-    wy = buf[11]
+    zero = dt_c0 - dt_c0
+    pairs[1] = 0  # "pair -1" above row 0
     bad = False
     for n in range(N):
-        row_force(ux, uy, kap, rest, drive[n], n, h, tiny, cur, prev, fx, fy)
+        _pair_or_zero(ux, uy, kap, rest, n, h, tiny, pairs)
         if n < n_mobile:
-            xr = ux[n]
-            yr = uy[n]
             if n < n_noise:
-                row_noise(key, step, n, N, amp[n], wx, wy)
-                for m in range(N):
-                    xr[m] = xr[m] + dt_c0 * fx[m] + wx[m]
-                    yr[m] = yr[m] + dt_c0 * fy[m] + wy[m]
+                row_noise(key, step, n, N, amp[n], w[0], w[1])
+                bad = bad | row_step(n, N, pairs, drive[n], dt_c0, w, u, limit)
             else:
-                for m in range(N):
-                    xr[m] = xr[m] + dt_c0 * fx[m]
-                    yr[m] = yr[m] + dt_c0 * fy[m]
-            bad = bad | _row_bad(xr, yr, limit)
-        cur, prev = prev, cur
+                bad = bad | row_step(n, N, pairs, drive[n], dt_c0, zero, u, limit)
     return bad
 
 
 @jit
-def heun_one(u, kap, rest, drive, amp, n_noise, n_mobile, key, step, dt_c0, half, h, tiny, limit, buf, ustar, f0, w):
+def heun_one(u, kap, rest, drive, amp, n_noise, n_mobile, key, step, dt_c0, half, h, tiny, limit, pairs, ustar, f, w):
     """One stochastic Heun step (predictor-corrector, additive noise), in place.
 
     u* = u + dt/c0 F(u) + W;  u <- u + dt/(2 c0) (F(u) + F(u*)) + W,
     with the same noise increment W in both stages.
 
-    Parameters are those of :func:`euler_one`, plus ``half = dt_c0 / 2``
-    and scratch ``ustar``, ``f0`` and ``w`` of shape (2, N, N).
+    Parameters are those of :func:`euler_one`, plus ``half = dt_c0 / 2``,
+    scratch ``ustar`` (2, N, N), ``f`` (4, N, N) (forces at u and at u*) and
+    ``w`` (2, N, N), whose rows at and beyond ``n_noise`` must be zero.
     """
     ux = u[0]
     uy = u[1]
     N = ux.shape[0]
-    cur = buf[0:4]
-    prev = buf[4:8]
     sx = ustar[0]
     sy = ustar[1]
+    pairs[1] = 0
     for n in range(N):
-        fx = f0[0, n]
-        fy = f0[1, n]
-        row_force(ux, uy, kap, rest, drive[n], n, h, tiny, cur, prev, fx, fy)
-        wx = w[0, n]
-        wy = w[1, n]
+        _pair_or_zero(ux, uy, kap, rest, n, h, tiny, pairs)
+        row_force(n, N, pairs, drive[n], f, 0)
         if n < n_noise:
-            row_noise(key, step, n, N, amp[n], wx, wy)
+            row_noise(key, step, n, N, amp[n], w[0, n], w[1, n])
         if n < n_mobile:
             for m in range(N):
-                sx[n, m] = ux[n, m] + dt_c0 * fx[m] + wx[m]
-                sy[n, m] = uy[n, m] + dt_c0 * fy[m] + wy[m]
+                sx[n, m] = ux[n, m] + dt_c0 * f[0, n, m] + w[0, n, m]
+                sy[n, m] = uy[n, m] + dt_c0 * f[1, n, m] + w[1, n, m]
         else:
             for m in range(N):
                 sx[n, m] = ux[n, m]
                 sy[n, m] = uy[n, m]
-        cur, prev = prev, cur
-    gx = buf[8]
-    gy = buf[9]
+    pairs[1] = 0
     bad = False
     for n in range(N):
-        row_force(sx, sy, kap, rest, drive[n], n, h, tiny, cur, prev, gx, gy)
+        _pair_or_zero(sx, sy, kap, rest, n, h, tiny, pairs)
+        row_force(n, N, pairs, drive[n], f, 2)
         if n < n_mobile:
-            xr = ux[n]
-            yr = uy[n]
-            ax = f0[0, n]
-            ay = f0[1, n]
-            if n < n_noise:
-                wx = w[0, n]
-                wy = w[1, n]
-                for m in range(N):
-                    xr[m] = xr[m] + half * (ax[m] + gx[m]) + wx[m]
-                    yr[m] = yr[m] + half * (ay[m] + gy[m]) + wy[m]
-            else:
-                for m in range(N):
-                    xr[m] = xr[m] + half * (ax[m] + gx[m])
-                    yr[m] = yr[m] + half * (ay[m] + gy[m])
-            bad = bad | _row_bad(xr, yr, limit)
-        cur, prev = prev, cur
+            for m in range(N):
+                x = ux[n, m] + half * (f[0, n, m] + f[2, n, m]) + w[0, n, m]
+                y = uy[n, m] + half * (f[1, n, m] + f[3, n, m]) + w[1, n, m]
+                ux[n, m] = x
+                uy[n, m] = y
+                bad = bad | (not (abs(x) < limit)) | (not (abs(y) < limit))
     return bad
 
 
@@ -197,12 +156,13 @@ def advance_euler(u, kappa, rest, drive, amp, n_noise, n_mobile, keys, step0, ns
     for r in prange(u.shape[0]):
         if status[r] >= 0:
             continue
-        buf = np.empty((12, N), u.dtype)
+        pairs = np.empty((2, 4, N), u.dtype)
+        w = np.empty((2, N), u.dtype)
         kap_r = pick(kappa, r)
         rest_r = pick(rest, r)
         for s in range(nsteps):
             if euler_one(
-                u[r], kap_r, rest_r, drive, amp, n_noise, n_mobile, keys[r], step0 + s, dt_c0, h, tiny, limit, buf
+                u[r], kap_r, rest_r, drive, amp, n_noise, n_mobile, keys[r], step0 + s, dt_c0, h, tiny, limit, pairs, w
             ):
                 status[r] = step0 + s
                 break
@@ -219,11 +179,11 @@ def advance_heun(u, kappa, rest, drive, amp, n_noise, n_mobile, keys, step0, nst
     for r in prange(u.shape[0]):
         if status[r] >= 0:
             continue
-        buf = np.empty((12, N), u.dtype)
+        pairs = np.empty((2, 4, N), u.dtype)
         kap_r = pick(kappa, r)
         rest_r = pick(rest, r)
         ustar = np.empty((2, N, N), u.dtype)
-        f0 = np.empty((2, N, N), u.dtype)
+        f = np.empty((4, N, N), u.dtype)
         w = np.zeros((2, N, N), u.dtype)
         for s in range(nsteps):
             if heun_one(
@@ -241,9 +201,9 @@ def advance_heun(u, kappa, rest, drive, amp, n_noise, n_mobile, keys, step0, nst
                 h,
                 tiny,
                 limit,
-                buf,
+                pairs,
                 ustar,
-                f0,
+                f,
                 w,
             ):
                 status[r] = step0 + s
@@ -268,9 +228,8 @@ def spring_forces(u, kappa, rest, h, tiny, out):
 @jit
 def _spring_forces_r(u, kap, rest, h, tiny, out):
     N = u.shape[1]
-    buf = np.empty((4, N), u.dtype)
-    out[:] = 0
-    for n in range(N - 1):
-        pair_forces(u[0], u[1], kap, rest, n, h, tiny, buf[0], buf[1], buf[2], buf[3])
-        add_upper(buf[0], buf[1], buf[2], buf[3], out[0, n], out[1, n])
-        add_lower(n, buf[0], buf[1], buf[2], buf[3], out[0, n + 1], out[1, n + 1])
+    pairs = np.zeros((2, 4, N), u.dtype)
+    zero = h - h
+    for n in range(N):
+        _pair_or_zero(u[0], u[1], kap, rest, n, h, tiny, pairs)
+        row_force(n, N, pairs, zero, out, 0)

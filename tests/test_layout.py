@@ -1,0 +1,79 @@
+"""Package layout: one-way imports and nothing compiled at import time."""
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+PKG = Path(__file__).resolve().parents[1] / "membrane_nb"
+
+# module -> the project modules it may import (directly, at any depth in the file)
+ALLOWED = {
+    "kernels": {"kernels"},
+    "rng": set(),
+    "params": set(),
+    "lattice": set(),
+    "model": {"kernels", "lattice", "params", "rng"},
+    "observables": {"lattice"},
+    "engine": {"kernels", "lattice", "model", "observables", "params", "rng"},
+    "io": {"engine", "observables", "params"},
+    "scene": {"params"},
+    "stats": set(),
+    "api": {"engine", "io", "scene", "params"},
+    "cli": {"api", "engine", "io", "params", "scene", "stats"},
+}
+
+
+def _project_imports(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text())
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom):
+            if node.level == 0 and node.module and node.module.startswith("membrane_nb"):
+                parts = node.module.split(".")[1:]
+            elif node.level == 1 and path.parent.name == "kernels":
+                parts = ["kernels"]
+            elif node.level >= 1:
+                parts = (node.module or "").split(".") if node.module else [a.name for a in node.names]
+            else:
+                continue
+            if parts and parts[0]:
+                out.add(parts[0])
+        elif isinstance(node, ast.Import):
+            for a in node.names:
+                if a.name.startswith("membrane_nb."):
+                    out.add(a.name.split(".")[1])
+    return out
+
+
+def test_imports_point_down_only():
+    for py in PKG.rglob("*.py"):
+        if py.name in ("__init__.py", "__main__.py") and py.parent == PKG:
+            continue
+        name = "kernels" if py.parent.name == "kernels" else py.stem
+        if py.parent.name == "scenes":
+            continue
+        used = _project_imports(py) - {"__version__"}
+        if name != "kernels":
+            used -= {name}
+        assert used <= ALLOWED[name], f"{py.relative_to(PKG)} imports {sorted(used - ALLOWED[name])}"
+
+
+def test_kernels_import_only_numpy_numba_and_themselves():
+    for py in (PKG / "kernels").glob("*.py"):
+        tree = ast.parse(py.read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                for a in node.names:
+                    assert a.name.split(".")[0] in {"numpy", "numba", "math", "contextlib"}, (py.name, a.name)
+            elif isinstance(node, ast.ImportFrom) and node.level == 0:
+                assert node.module.split(".")[0] in {"numpy", "numba", "math", "__future__", "contextlib"}, py.name
+
+
+def test_import_compiles_nothing():
+    code = (
+        "import sys, membrane_nb; ds = membrane_nb.__version__; "
+        "print(sorted(m for m in sys.modules if m.startswith('membrane_nb')))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert "kernels" not in out and "numba" not in out
