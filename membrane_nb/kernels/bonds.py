@@ -11,9 +11,7 @@ difference of displacements, never a difference of large absolute positions.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
-from numba.extending import overload
 
 from ._jit import jit, pick
 
@@ -96,19 +94,26 @@ def pair_forces(ux, uy, kap, rest, n, h, tiny, ax, ay, bx, by):
 
 
 @jit(inline="always")
-def _total(drive_n, a, b, p, q):
-    return drive_n + a + b - p - q
+def _cell_force(pairs, k, p, drive_n, zero, m, ma, mb):
+    """Total force (x, y) on cell m of a row whose own pair is ``pairs[k]``.
 
-
-@jit(inline="always")
-def _advance(x, c, f, w):
-    return x + c * f + w
+    drive + own bonds a and b at column m - bond a of the pair above at
+    column ``ma`` - its bond b at column ``mb``.
+    """
+    fx = drive_n + pairs[k, 0, m] + pairs[k, 2, m] - pairs[p, 0, ma] - pairs[p, 2, mb]
+    fy = zero + pairs[k, 1, m] + pairs[k, 3, m] - pairs[p, 1, ma] - pairs[p, 3, mb]
+    return fx, fy
 
 
 # The fused row loops below index one (2, 4, N) array ``pairs`` (bond forces
 # of the pair below row n at pairs[n % 2], of the pair above at
 # pairs[(n - 1) % 2]) and the whole state array, instead of ten separate row
 # views: LLVM then needs a single runtime alias check and the loops vectorise.
+#
+# Where the pair above ends on row n depends on its parity: for odd n (pair
+# n - 1 even) cell m ends bond a of (n - 1, m + 1) and bond b of (n - 1, m),
+# wrapping at m = N - 1; for even n cell m ends bond a of (n - 1, m) and bond
+# b of (n - 1, m - 1), wrapping at m = 0.
 
 
 @jit(inline="always")
@@ -119,24 +124,28 @@ def row_force(n, N, pairs, drive_n, out, c_out):
     at the columns where they end on row n. ``pairs[n % 2]`` must be zero for
     the last row and ``pairs[(n - 1) % 2]`` zero for row 0.
     """
-    c = n % 2
-    p = 1 - c
+    k = n % 2
+    p = 1 - k
     zero = drive_n - drive_n
-    if c == 1:
-        # pair n - 1 is even: cell m of row n ends bond a of (n - 1, m + 1) and bond b of (n - 1, m)
+    if k == 1:
         for m in range(N - 1):
-            out[c_out, n, m] = _total(drive_n, pairs[c, 0, m], pairs[c, 2, m], pairs[p, 0, m + 1], pairs[p, 2, m])
-            out[c_out + 1, n, m] = _total(zero, pairs[c, 1, m], pairs[c, 3, m], pairs[p, 1, m + 1], pairs[p, 3, m])
+            out[c_out, n, m], out[c_out + 1, n, m] = _cell_force(pairs, k, p, drive_n, zero, m, m + 1, m)
         m = N - 1
-        out[c_out, n, m] = _total(drive_n, pairs[c, 0, m], pairs[c, 2, m], pairs[p, 0, 0], pairs[p, 2, m])
-        out[c_out + 1, n, m] = _total(zero, pairs[c, 1, m], pairs[c, 3, m], pairs[p, 1, 0], pairs[p, 3, m])
+        out[c_out, n, m], out[c_out + 1, n, m] = _cell_force(pairs, k, p, drive_n, zero, m, 0, m)
     else:
-        # pair n - 1 is odd (or absent): cell m ends bond a of (n - 1, m) and bond b of (n - 1, m - 1)
         for m in range(1, N):
-            out[c_out, n, m] = _total(drive_n, pairs[c, 0, m], pairs[c, 2, m], pairs[p, 0, m], pairs[p, 2, m - 1])
-            out[c_out + 1, n, m] = _total(zero, pairs[c, 1, m], pairs[c, 3, m], pairs[p, 1, m], pairs[p, 3, m - 1])
-        out[c_out, n, 0] = _total(drive_n, pairs[c, 0, 0], pairs[c, 2, 0], pairs[p, 0, 0], pairs[p, 2, N - 1])
-        out[c_out + 1, n, 0] = _total(zero, pairs[c, 1, 0], pairs[c, 3, 0], pairs[p, 1, 0], pairs[p, 3, N - 1])
+            out[c_out, n, m], out[c_out + 1, n, m] = _cell_force(pairs, k, p, drive_n, zero, m, m, m - 1)
+        out[c_out, n, 0], out[c_out + 1, n, 0] = _cell_force(pairs, k, p, drive_n, zero, 0, 0, N - 1)
+
+
+@jit(inline="always")
+def _step_cell(u, n, m, c, fx, fy, wx, wy, limit):
+    """u[:, n, m] += c * (fx, fy) + w; True when a new value is non-finite or beyond ``limit``."""
+    x = u[0, n, m] + c * fx + pick(wx, m)
+    y = u[1, n, m] + c * fy + pick(wy, m)
+    u[0, n, m] = x
+    u[1, n, m] = y
+    return (not (abs(x) < limit)) | (not (abs(y) < limit))
 
 
 @jit(inline="always")
@@ -150,72 +159,17 @@ def row_step(n, N, pairs, drive_n, c, w, u, limit):
     k = n % 2
     p = 1 - k
     zero = drive_n - drive_n
+    wx = pick(w, 0)
+    wy = pick(w, 1)
     bad = False
     if k == 1:
         for m in range(N - 1):
-            x = _advance(
-                u[0, n, m],
-                c,
-                _total(drive_n, pairs[k, 0, m], pairs[k, 2, m], pairs[p, 0, m + 1], pairs[p, 2, m]),
-                _w(w, 0, m),
-            )
-            y = _advance(
-                u[1, n, m],
-                c,
-                _total(zero, pairs[k, 1, m], pairs[k, 3, m], pairs[p, 1, m + 1], pairs[p, 3, m]),
-                _w(w, 1, m),
-            )
-            u[0, n, m] = x
-            u[1, n, m] = y
-            bad = bad | (not (abs(x) < limit)) | (not (abs(y) < limit))
-        m = N - 1
-        x = _advance(
-            u[0, n, m], c, _total(drive_n, pairs[k, 0, m], pairs[k, 2, m], pairs[p, 0, 0], pairs[p, 2, m]), _w(w, 0, m)
-        )
-        y = _advance(
-            u[1, n, m], c, _total(zero, pairs[k, 1, m], pairs[k, 3, m], pairs[p, 1, 0], pairs[p, 3, m]), _w(w, 1, m)
-        )
-    else:
-        for m in range(1, N):
-            x = _advance(
-                u[0, n, m],
-                c,
-                _total(drive_n, pairs[k, 0, m], pairs[k, 2, m], pairs[p, 0, m], pairs[p, 2, m - 1]),
-                _w(w, 0, m),
-            )
-            y = _advance(
-                u[1, n, m],
-                c,
-                _total(zero, pairs[k, 1, m], pairs[k, 3, m], pairs[p, 1, m], pairs[p, 3, m - 1]),
-                _w(w, 1, m),
-            )
-            u[0, n, m] = x
-            u[1, n, m] = y
-            bad = bad | (not (abs(x) < limit)) | (not (abs(y) < limit))
-        m = 0
-        x = _advance(
-            u[0, n, m],
-            c,
-            _total(drive_n, pairs[k, 0, m], pairs[k, 2, m], pairs[p, 0, m], pairs[p, 2, N - 1]),
-            _w(w, 0, m),
-        )
-        y = _advance(
-            u[1, n, m], c, _total(zero, pairs[k, 1, m], pairs[k, 3, m], pairs[p, 1, m], pairs[p, 3, N - 1]), _w(w, 1, m)
-        )
-    u[0, n, m] = x
-    u[1, n, m] = y
-    return bad | (not (abs(x) < limit)) | (not (abs(y) < limit))
-
-
-def _w(w, a, m):
-    """w[a, m] for a (2, N) array, w itself for a scalar."""
-    if isinstance(w, np.ndarray):
-        return w[a, m]
-    return w
-
-
-@overload(_w, inline="always")
-def _w_overload(w, a, m):
-    if isinstance(w, numba.types.Array):
-        return lambda w, a, m: w[a, m]
-    return lambda w, a, m: w
+            fx, fy = _cell_force(pairs, k, p, drive_n, zero, m, m + 1, m)
+            bad = bad | _step_cell(u, n, m, c, fx, fy, wx, wy, limit)
+        fx, fy = _cell_force(pairs, k, p, drive_n, zero, N - 1, 0, N - 1)
+        return bad | _step_cell(u, n, N - 1, c, fx, fy, wx, wy, limit)
+    for m in range(1, N):
+        fx, fy = _cell_force(pairs, k, p, drive_n, zero, m, m, m - 1)
+        bad = bad | _step_cell(u, n, m, c, fx, fy, wx, wy, limit)
+    fx, fy = _cell_force(pairs, k, p, drive_n, zero, 0, 0, N - 1)
+    return bad | _step_cell(u, n, 0, c, fx, fy, wx, wy, limit)
