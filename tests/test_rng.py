@@ -63,3 +63,34 @@ def test_compiled_and_python_generators_give_the_same_bits(counter0):
 def test_keys_reject_negative_seeds():
     with pytest.raises(ValueError):
         stream_key(-1, Stream.NOISE, 0)
+
+
+def test_polynomial_log_and_sincos_match_numpy_to_rounding():
+    from membrane_nb.kernels._jit import jit
+    from membrane_nb.kernels.counter_rng import cos_sin_turn, log_count
+
+    @jit(cache=False)
+    def logs(j, out):
+        for i in range(j.shape[0]):
+            out[i] = log_count(j[i])
+
+    @jit(cache=False)
+    def turns(k, c, s):
+        for i in range(k.shape[0]):
+            c[i], s[i] = cos_sin_turn(k[i])
+
+    rng = np.random.default_rng(3)
+    j = np.concatenate([np.arange(1, 3000), rng.integers(1, 2**32 + 1, 50_000), [2**31, 2**31 + 1, 2**32]])
+    j = j.astype(np.float64)
+    got = np.empty_like(j)
+    logs(j, got)
+    np.testing.assert_allclose(got, np.log(j), rtol=4e-16, atol=4e-16)
+    k = np.concatenate(
+        [np.arange(3000), rng.integers(0, 2**32, 50_000), [2**30 - 1, 2**30, 2**31, 3 * 2**30, 2**32 - 1]]
+    )
+    k = k.astype(np.uint64)
+    c, s = np.empty(k.size), np.empty(k.size)
+    turns(k, c, s)
+    angle = 2 * np.pi * k.astype(np.float64) / 2**32
+    np.testing.assert_allclose(c, np.cos(angle), atol=1e-15)
+    np.testing.assert_allclose(s, np.sin(angle), atol=1e-15)
