@@ -13,7 +13,7 @@ import contextlib
 
 import numba
 import numpy as np
-from numba.extending import overload
+from numba.extending import intrinsic, overload
 
 FLAGS = {"cache": True, "error_model": "numpy", "fastmath": False, "nogil": True}
 
@@ -68,3 +68,49 @@ def _pick_overload(x, i):
     if isinstance(x, numba.types.Array):
         return lambda x, i: x[i]
     return lambda x, i: x
+
+
+def float_bits(x):
+    """The IEEE-754 bits of a float64 as int64 (a reinterpretation, no conversion)."""
+    return np.float64(x).view(np.int64)
+
+
+def bits_float(i):
+    """The float64 whose IEEE-754 bits are the int64 ``i``."""
+    return np.int64(i).view(np.float64)
+
+
+@intrinsic
+def _bitcast_f64_i64(typingctx, x):
+    if x != numba.types.float64:
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], context.get_value_type(numba.types.int64))
+
+    return numba.types.int64(x), codegen
+
+
+@intrinsic
+def _bitcast_i64_f64(typingctx, i):
+    if i != numba.types.int64:
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], context.get_value_type(numba.types.float64))
+
+    return numba.types.float64(i), codegen
+
+
+@overload(float_bits, inline="always")
+def _float_bits_overload(x):
+    if x == numba.types.float64:
+        return lambda x: _bitcast_f64_i64(x)
+    return None
+
+
+@overload(bits_float, inline="always")
+def _bits_float_overload(i):
+    if i == numba.types.int64:
+        return lambda i: _bitcast_i64_f64(i)
+    return None

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._jit import jit
+from ._jit import bits_float, float_bits, jit
 
 _GAMMA = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -30,6 +30,10 @@ _LOW30 = np.uint64(0x3FFFFFFF)
 _ZERO = np.uint64(0)
 _ONE = np.uint64(1)
 _TWO_M30 = 2.0**-30
+_I52 = np.int64(52)
+_I1023 = np.int64(1023)
+_MANTISSA = np.int64(0x000FFFFFFFFFFFFF)
+_EXP_ONE = np.int64(0x3FF0000000000000)
 _TWO_M53 = 2.0**-53
 _TWO_M32 = 2.0**-32
 
@@ -69,27 +73,13 @@ _RSQRT2 = 0.7071067811865476
 def log_count(j):
     """ln(j) for an integer-valued float64 1 <= j <= 2**32, branch-free.
 
-    Scales j by powers of two into [1, 2) (exact), folds it into
-    [1/sqrt(2), sqrt(2)), then ln x = 2 atanh(s), s = (x - 1)/(x + 1),
+    Splits j = 2^e x with x in [1, 2) from its IEEE bits (exact), folds x
+    into [1/sqrt(2), sqrt(2)), then ln x = 2 atanh(s), s = (x - 1)/(x + 1),
     |s| < 0.172, by its odd series to s^21.
     """
-    x = j
-    e = 0.0
-    if x >= 65536.0:
-        x = x * (1.0 / 65536.0)
-        e = e + 16.0
-    if x >= 256.0:
-        x = x * (1.0 / 256.0)
-        e = e + 8.0
-    if x >= 16.0:
-        x = x * (1.0 / 16.0)
-        e = e + 4.0
-    if x >= 4.0:
-        x = x * 0.25
-        e = e + 2.0
-    if x >= 2.0:
-        x = x * 0.5
-        e = e + 1.0
+    bits = float_bits(j)
+    e = np.float64((bits >> _I52) - _I1023)
+    x = bits_float((bits & _MANTISSA) | _EXP_ONE)
     if x > _SQRT2:
         x = x * 0.5
         e = e + 1.0
