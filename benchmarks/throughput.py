@@ -22,10 +22,18 @@ from membrane_nb.lattice import Lattice
 from membrane_nb.scene import load_scene
 
 
-def scene(N, R, precision, drive, sigma=0.2, integrator="euler", dt=0.05):
+def scene(N, R, precision, drive, sigma=0.2, integrator="euler", dt=0.05, kappa=(0.25, 0.75), epsilon=0.0):
     return load_scene(
         {
-            "model": {"N": N, "drive": drive, "kappa": [0.25, 0.75], "sigma": sigma, "xi": 5.0, "delta": 0.025},
+            "model": {
+                "N": N,
+                "drive": drive,
+                "kappa": list(kappa),
+                "sigma": sigma,
+                "xi": 5.0,
+                "delta": 0.025,
+                "epsilon": epsilon,
+            },
             "run": {"t_end": 1e6 * dt, "dt": dt, "realizations": R, "precision": precision, "integrator": integrator},
         }
     )
@@ -91,24 +99,34 @@ def main(argv=None) -> int:
     ncores = numba.config.NUMBA_NUM_THREADS
     secs = 0.5 if args.quick else 1.5
     rows = []
-    cases = [("ldm", 0.2, "euler"), ("pm", 0.2, "euler"), ("ldm", 0.2, "heun")]
+    # (drive, sigma, integrator, kappa, epsilon); the last three measure the specialised paths
+    cases = [
+        ("ldm", 0.2, "euler", (0.25, 0.75), 0.0),
+        ("pm", 0.2, "euler", (0.25, 0.75), 0.0),
+        ("ldm", 0.2, "heun", (0.25, 0.75), 0.0),
+        ("ldm", 0.0, "euler", (0.25, 0.75), 0.0),
+        ("ldm", 0.2, "euler", (0.5, 0.5), 0.0),
+        ("ldm", 0.2, "euler", (0.25, 0.75), 0.3),
+    ]
     if args.quick:
         cases = cases[:2]
     for precision in ("float64", "float32"):
         base = numpy_rate(128, precision)
-        for drive, sigma, integ in cases:
+        for drive, sigma, integ, kappa, eps in cases:
             for threads in sorted({1, ncores}):
-                R = threads
-                rate = kernel_rate(scene(128, R, precision, drive, sigma, integ), threads, secs)
+                sc = scene(128, threads, precision, drive, sigma, integ, kappa=kappa, epsilon=eps)
+                rate = kernel_rate(sc, threads, secs)
                 rows.append(
                     dict(
                         N=128,
-                        realizations=R,
+                        realizations=threads,
                         precision=precision,
                         threads=threads,
                         drive=drive,
                         sigma=sigma,
                         integrator=integ,
+                        kappa=list(kappa),
+                        epsilon=eps,
                         dt=0.05,
                         bond_updates_per_s=rate,
                         per_core=rate / threads,
@@ -122,11 +140,16 @@ def main(argv=None) -> int:
         layer = "?"
     machine = f"{platform.processor() or platform.machine()}, {ncores} threads"
     print(f"# machine: {machine}; numba {numba.__version__}, threading layer {layer}; numpy {np.__version__}")
-    print("| N | R | precision | threads | drive | integrator | bond-updates/s | per core | NumPy baseline |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print(
+        "| R = threads | precision | drive | sigma | kappa | epsilon | integrator | bond-updates/s | per core "
+        "| NumPy baseline |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
+        k = r["kappa"]
+        ks = f"{k[0]:g}" if k[0] == k[1] else f"{k[0]:g}-{k[1]:g}"
         print(
-            f"| {r['N']} | {r['realizations']} | {r['precision']} | {r['threads']} | {r['drive']} | "
+            f"| {r['threads']} | {r['precision']} | {r['drive']} | {r['sigma']:g} | {ks} | {r['epsilon']:g} | "
             f"{r['integrator']} | {r['bond_updates_per_s']:.3g} | {r['per_core']:.3g} | {r['numpy_baseline']:.3g} |"
         )
     if args.json:
