@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 
 
@@ -29,6 +30,13 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--force", action="store_true", help="overwrite an existing output file")
     r.add_argument("--progress", action="store_true", help="show a progress bar")
     sub.add_parser("scenes", help="list the built-in scenes")
+    w = sub.add_parser("sweep", help="run a parameter sweep into one labelled dataset (resumable)")
+    w.add_argument("sweep", help="sweep YAML file")
+    w.add_argument("-o", "--output", help="folder for the point files and sweep.nc (default: the sweep's name)")
+    ex = w.add_mutually_exclusive_group()
+    ex.add_argument("--workers", type=int, help="run on a local dask cluster of this many worker processes")
+    ex.add_argument("--scheduler", help="address of an existing dask scheduler")
+    w.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
 
 
@@ -47,6 +55,21 @@ def _run(args) -> int:
     for line in summary_lines(ds):
         print(line)
     print(f"wrote {out}")
+    return 0
+
+
+def _sweep(args) -> int:
+    from .sweep import load_sweep, run_sweep
+
+    cfg = load_sweep(args.sweep)
+    out = Path(args.output) if args.output else Path(cfg.name)
+    t0 = time.perf_counter()
+    path = run_sweep(cfg, out, workers=args.workers, scheduler=args.scheduler, progress=not args.no_progress)
+    n = 1
+    for s in cfg.shape:
+        n *= s
+    print(f"sweep {cfg.name}: {n} points ({' x '.join(str(s) for s in cfg.shape)}) in {time.perf_counter() - t0:.1f} s")
+    print(f"wrote {path}")
     return 0
 
 
@@ -69,9 +92,13 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "run":
             return _run(args)
+        if args.command == "sweep":
+            return _sweep(args)
         return _scenes()
     except SceneError as exc:
         where = getattr(args, "scene", None)
+        if args.command == "sweep":
+            where = None  # sweep errors name their file themselves
         print(f"membrane-nb: error: {where}: {exc}" if where else f"membrane-nb: error: {exc}", file=sys.stderr)
         return 2
     except (FileExistsError, FileNotFoundError, PermissionError, IsADirectoryError) as exc:

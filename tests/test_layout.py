@@ -20,7 +20,8 @@ ALLOWED = {
     "scene": {"params"},
     "stats": set(),
     "api": {"engine", "io", "scene", "params"},
-    "cli": {"api", "engine", "io", "params", "scene", "stats"},
+    "sweep": {"engine", "io", "params", "scene", "sweep"},
+    "cli": {"api", "engine", "io", "params", "scene", "stats", "sweep"},
 }
 
 
@@ -31,8 +32,8 @@ def _project_imports(path: Path) -> set[str]:
         if isinstance(node, ast.ImportFrom):
             if node.level == 0 and node.module and node.module.startswith("membrane_nb"):
                 parts = node.module.split(".")[1:]
-            elif node.level == 1 and path.parent.name == "kernels":
-                parts = ["kernels"]
+            elif node.level == 1 and path.parent.name in ("kernels", "sweep"):
+                parts = [path.parent.name]
             elif node.level >= 1:
                 parts = (node.module or "").split(".") if node.module else [a.name for a in node.names]
             else:
@@ -50,11 +51,11 @@ def test_imports_point_down_only():
     for py in PKG.rglob("*.py"):
         if py.name in ("__init__.py", "__main__.py") and py.parent == PKG:
             continue
-        name = "kernels" if py.parent.name == "kernels" else py.stem
+        name = py.parent.name if py.parent.name in ("kernels", "sweep") else py.stem
         if py.parent.name == "scenes":
             continue
         used = _project_imports(py) - {"__version__"}
-        if name != "kernels":
+        if name not in ("kernels", "sweep"):
             used -= {name}
         assert used <= ALLOWED[name], f"{py.relative_to(PKG)} imports {sorted(used - ALLOWED[name])}"
 

@@ -1,0 +1,56 @@
+"""Grid points with stable identities.
+
+A point's identity is a SHA-256 hash of its fully resolved scene (the base
+scene, the ``set`` overrides and the grid values, as canonical JSON) plus the
+package's major.minor version: the same parameters always map to the same
+file name, and a point whose parameters changed gets a new one.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import itertools
+import json
+from dataclasses import dataclass
+
+from .. import __version__
+from .config import SweepConfig
+
+# bump when a change makes old point files incompatible
+FORMAT = "membrane_nb-point-1/" + ".".join(__version__.split(".")[:2])
+
+
+@dataclass(frozen=True)
+class Point:
+    """One grid point: its index in the grid, its coordinates and its full scene."""
+
+    index: tuple[int, ...]
+    coords: dict
+    raw: dict
+
+    @property
+    def key(self) -> str:
+        """Stable 16-hex-digit identity of the resolved parameters."""
+        canon = json.dumps(self.raw, sort_keys=True, separators=(",", ":"), default=list)
+        return hashlib.sha256((FORMAT + canon).encode()).hexdigest()[:16]
+
+    @property
+    def filename(self) -> str:
+        return f"point-{self.key}.nc"
+
+
+def points(cfg: SweepConfig) -> list[Point]:
+    """All grid points in C order of the grid axes."""
+    keys = [k for k, _ in cfg.grid]
+    out = []
+    for idx in itertools.product(*(range(len(v)) for _, v in cfg.grid)):
+        raw = copy.deepcopy(cfg.base)
+        model = raw.setdefault("model", {})
+        coords = {}
+        for key, i in zip(keys, idx, strict=True):
+            value = cfg.grid[keys.index(key)][1][i]
+            model[key] = list(value) if key == "kappa" else value
+            coords[key] = value
+        out.append(Point(index=idx, coords=coords, raw=raw))
+    return out
