@@ -19,14 +19,14 @@ demo: $(STAMP)
 	$(VENV)/bin/membrane-nb run demo -o out/demo.nc --force
 
 test: $(STAMP)
-	$(VENV)/bin/ruff check membrane_nb tests benchmarks
+	$(VENV)/bin/ruff check membrane_nb tests benchmarks docs/examples
 	$(PY) -m pytest -q
 
 test-all: $(STAMP)
 	$(PY) -m pytest -q -m "validate or not validate"
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check membrane_nb tests benchmarks
+	$(VENV)/bin/ruff check membrane_nb tests benchmarks docs/examples
 	$(VENV)/bin/ruff format --check membrane_nb tests benchmarks
 
 format: $(STAMP)

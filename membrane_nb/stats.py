@@ -40,6 +40,63 @@ def power_law_fit(t: np.ndarray, y: np.ndarray) -> dict[str, float]:
     return out
 
 
+def traction_moments(ds: xr.Dataset, over: tuple[str, ...] = ("realization", "column")) -> xr.Dataset:
+    """Mean, standard deviation and excess kurtosis of the traction per layer and component.
+
+    Parameters
+    ----------
+    ds : Dataset with ``traction`` (any leading sweep dims, then realization,
+        t_traction, layer, column, component)
+    over : dims pooled into each sample
+
+    Returns
+    -------
+    Dataset with ``mean`` [f0], ``std`` [f0] (population) and
+    ``excess_kurtosis`` [1] = m4 / m2^2 - 3 (0 for a Gaussian), over the
+    remaining dims.
+    """
+    t = ds["traction"]
+    mean = t.mean(over)
+    d = t - mean
+    m2 = (d**2).mean(over)
+    m4 = (d**4).mean(over)
+    out = xr.Dataset(
+        {
+            "mean": mean.assign_attrs(units=t.attrs.get("units", "f0"), long_name="mean traction"),
+            "std": np.sqrt(m2).assign_attrs(units=t.attrs.get("units", "f0"), long_name="traction std"),
+            "excess_kurtosis": (m4 / m2**2 - 3.0).assign_attrs(units="1", long_name="excess kurtosis"),
+        }
+    )
+    return out
+
+
+def fit_Phi(ds: xr.Dataset) -> xr.Dataset:
+    """Power-law fit of the realization-mean Phi(t) at every sweep point.
+
+    Returns
+    -------
+    Dataset with ``exponent`` b, ``prefactor`` A of Phi = A t^b and
+    ``sqrt_slope`` s of Phi = s t^(1/2), over the dims other than
+    realization and time (see :func:`power_law_fit`).
+    """
+    Phi = ds["Phi"].mean("realization")
+    tdim = "t_order_parameter"
+    t = Phi[tdim].values
+
+    def one(y):
+        f = power_law_fit(t, y)
+        return np.array([f["exponent"], f["prefactor"], f["sqrt_slope"]])
+
+    res = xr.apply_ufunc(one, Phi, input_core_dims=[[tdim]], output_core_dims=[["fit"]], vectorize=True)
+    return xr.Dataset(
+        {
+            "exponent": res.isel(fit=0).assign_attrs(units="1", long_name="b in Phi = A t^b"),
+            "prefactor": res.isel(fit=1).assign_attrs(units="t0^-b", long_name="A in Phi = A t^b"),
+            "sqrt_slope": res.isel(fit=2).assign_attrs(units="t0^-1/2", long_name="s in Phi = s t^(1/2)"),
+        }
+    )
+
+
 def summary_lines(ds: xr.Dataset) -> list[str]:
     """A few human-readable lines about a run dataset."""
     lines = []

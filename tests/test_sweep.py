@@ -187,3 +187,14 @@ def test_example_sweep_files_are_valid():
     for f in files:
         load_sweep(f)
     assert os.path.exists(root / "tiny.yaml")
+
+
+def test_notebook_example_runs_on_a_tiny_sweep(tmp_path):
+    cfg = load_sweep(_write(tmp_path))
+    path = run_sweep(cfg, tmp_path / "out", progress=False)
+    script = Path(__file__).resolve().parents[1] / "docs" / "examples" / "sweep_analysis.py"
+    env = {**os.environ, "MEMBRANE_NB_SWEEP": str(path), "MEMBRANE_NB_FIGURES": str(tmp_path)}
+    p = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, env=env, timeout=600)
+    assert p.returncode == 0, p.stderr
+    assert (tmp_path / "sweep_Phi.png").stat().st_size > 1000
+    assert (tmp_path / "sweep_traction_kurtosis.png").stat().st_size > 1000
