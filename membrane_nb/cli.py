@@ -107,6 +107,9 @@ def main(argv: list[str] | None = None) -> int:
     except DivergenceError as exc:
         print(f"membrane-nb: error: {exc}; nothing was written", file=sys.stderr)
         return 3
+    except OSError as exc:  # e.g. a full disk while writing: the atomic write left no partial file
+        print(f"membrane-nb: error: cannot write output: {exc.strerror or exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("membrane-nb: interrupted; nothing was written", file=sys.stderr)
         return 130

@@ -32,6 +32,14 @@ class DivergenceError(RuntimeError):
     """A realization produced a non-finite or runaway displacement."""
 
 
+class InstabilityError(DivergenceError):
+    """A realization oscillates with period two: the explicit step is unstable there."""
+
+
+# D/S above which the first rows are taken to oscillate with period two (see Ensemble._check_period_two)
+PERIOD_TWO_RATIO = 10.0
+
+
 def _as(dtype, x):
     return x.astype(dtype) if isinstance(x, np.ndarray) else dtype.type(x)
 
@@ -111,48 +119,89 @@ class Ensemble:
         return self.step * self.scene.run.dt
 
     def advance(self, nsteps: int) -> None:
-        """Advance every realization by ``nsteps`` steps (in chunks); raise on divergence."""
-        from .kernels._jit import kernel_errstate
-        from .kernels.step import advance_euler, advance_heun
+        """Advance every realization by ``nsteps`` steps (in chunks); raise on divergence.
 
+        With a time step above the bound c0/(4 kappa_max) (``run.allow_unstable_dt``), the last
+        step of every chunk is also checked for a period-2 oscillation of the first rows (see
+        :meth:`_check_period_two`).
+        """
         chunk = max(1, int(_CHUNK_BOND_UPDATES / (self.lattice.n_bonds * len(self.realizations))))
-        kernel = advance_heun if self.scene.run.integrator == "heun" else advance_euler
-        dt_c0, h, tiny, limit = self._scalars
+        probe = self.scene.run.dt > self.scene.model.dt_bound
         done = 0
         while done < nsteps:
             k = min(chunk, nsteps - done)
-            t0 = time.perf_counter()
-            with kernel_errstate():
-                kernel(
-                    self.u,
-                    self.kappa,
-                    self.rest,
-                    self._drive_d,
-                    self.amp,
-                    self.n_noise,
-                    self.n_mobile,
-                    self.keys,
-                    self.step,
-                    k,
-                    dt_c0,
-                    h,
-                    tiny,
-                    limit,
-                    self.status,
-                )
-            self.kernel_seconds += time.perf_counter() - t0
-            self.kernel_steps += k
-            self.step += k
+            if probe and k >= 2:
+                self._kernel(k - 1)
+                before = self._edge_velocity()
+                self._kernel(1)
+                self._check_period_two(before, self._edge_velocity())
+            else:
+                self._kernel(k)
             done += k
-            bad = np.nonzero(self.status >= 0)[0]
-            if bad.size:
-                i = bad[np.argmin(self.status[bad])]
-                s = int(self.status[i])
-                raise DivergenceError(
-                    f"realization {int(self.realizations[i])} diverged (non-finite or runaway displacement) "
-                    f"at step {s}, t = {(s + 1) * self.scene.run.dt:g}; reduce run.dt "
-                    f"(stability bound c0/(4 kappa_max) = {self.scene.model.dt_bound:g})"
-                )
+
+    def _kernel(self, k: int) -> None:
+        from .kernels._jit import kernel_errstate
+        from .kernels.step import advance_euler, advance_heun
+
+        kernel = advance_heun if self.scene.run.integrator == "heun" else advance_euler
+        dt_c0, h, tiny, limit = self._scalars
+        t0 = time.perf_counter()
+        with kernel_errstate():
+            kernel(
+                self.u,
+                self.kappa,
+                self.rest,
+                self._drive_d,
+                self.amp,
+                self.n_noise,
+                self.n_mobile,
+                self.keys,
+                self.step,
+                k,
+                dt_c0,
+                h,
+                tiny,
+                limit,
+                self.status,
+            )
+        self.kernel_seconds += time.perf_counter() - t0
+        self.kernel_steps += k
+        self.step += k
+        bad = np.nonzero(self.status >= 0)[0]
+        if bad.size:
+            i = bad[np.argmin(self.status[bad])]
+            s = int(self.status[i])
+            raise DivergenceError(
+                f"realization {int(self.realizations[i])} diverged (non-finite or runaway displacement) "
+                f"at step {s}, t = {(s + 1) * self.scene.run.dt:g}; reduce run.dt "
+                f"(stability bound c0/(4 kappa_max) = {self.scene.model.dt_bound:g})"
+            )
+
+    def _edge_velocity(self) -> np.ndarray:
+        """(R, 2, rows, N) drift velocity of the first (up to) three rows."""
+        return self.drift_velocity()[:, :, : min(3, self.scene.model.N)]
+
+    def _check_period_two(self, before: np.ndarray, after: np.ndarray) -> None:
+        """Raise when the drift velocity of the first rows flips sign from one step to the next.
+
+        D = sum |V(s+1) - V(s)|^2 and S = sum |V(s+1) + V(s)|^2 over the first three rows: a
+        smooth trajectory has D << S, a period-2 oscillation D >> S. Measured
+        (tests/test_extremes.py): D/S <= 0.7 at the bound with noise, 0 without noise, and 70 to
+        1800 once the stretched edge oscillates; the threshold is 10.
+        """
+        D = ((after - before) ** 2).sum(axis=(1, 2, 3))
+        S = ((after + before) ** 2).sum(axis=(1, 2, 3))
+        ratio = np.divide(D, S, out=np.zeros_like(D), where=S > 0)
+        flagged = np.nonzero(ratio > PERIOD_TWO_RATIO)[0]
+        if flagged.size:
+            i = int(flagged[0])
+            s = self.step - 1
+            raise InstabilityError(
+                f"realization {int(self.realizations[i])}: period-2 oscillation of the first rows "
+                f"(D/S = {ratio[i]:.3g}) at step {s}, t = {self.step * self.scene.run.dt:g}; run.dt = "
+                f"{self.scene.run.dt:g} is above the stable step of the stretched lattice "
+                f"(bound c0/(4 kappa_max) = {self.scene.model.dt_bound:g})"
+            )
 
     def spring_forces(self) -> np.ndarray:
         """(R, 2, N, N) net spring force on every cell [f0], in the state's precision."""
