@@ -30,6 +30,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--force", action="store_true", help="overwrite an existing output file")
     r.add_argument("--progress", action="store_true", help="show a progress bar")
     sub.add_parser("scenes", help="list the built-in scenes")
+    b = sub.add_parser("bench", help="measure kernel throughput (under a minute) and print the table")
+    b.add_argument("--json", help="also write the results to this JSON file")
     w = sub.add_parser("sweep", help="run a parameter sweep into one labelled dataset (resumable)")
     w.add_argument("sweep", help="sweep YAML file")
     w.add_argument("-o", "--output", help="folder for the point files and sweep.nc (default: the sweep's name)")
@@ -73,6 +75,20 @@ def _sweep(args) -> int:
     return 0
 
 
+def _bench(args) -> int:
+    from .bench import machine, quick_suite, table, write_json
+
+    rows = quick_suite()
+    m = machine()
+    print(f"# {m['cpu']}, {m['threads']} threads; numba {m['numba']} ({m['threading_layer']}); numpy {m['numpy']}")
+    print("# N = 128, random kappa in [0.25, 0.75], dt = 0.05, one realization per thread; bond-updates/s")
+    print(table(rows))
+    if args.json:
+        write_json(args.json, rows)
+        print(f"wrote {args.json}")
+    return 0
+
+
 def _scenes() -> int:
     from .scene import builtin_names, describe
 
@@ -94,6 +110,8 @@ def main(argv: list[str] | None = None) -> int:
             return _run(args)
         if args.command == "sweep":
             return _sweep(args)
+        if args.command == "bench":
+            return _bench(args)
         return _scenes()
     except SceneError as exc:
         where = getattr(args, "scene", None)

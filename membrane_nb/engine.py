@@ -41,7 +41,7 @@ PERIOD_TWO_RATIO = 10.0
 
 
 def _as(dtype, x):
-    return x.astype(dtype) if isinstance(x, np.ndarray) else dtype.type(x)
+    return x.astype(dtype, copy=False) if isinstance(x, np.ndarray) else dtype.type(x)
 
 
 @dataclass
@@ -84,11 +84,14 @@ class Ensemble:
         self.lattice = Lattice(m.N, m.a0)
         self.dtype = np.dtype(r.precision)
         self.realizations = np.arange(r.first_realization, r.first_realization + r.realizations)
-        self.disorder = disorder if disorder is not None else draw_disorder(m, r.seed, self.realizations)
+        own = disorder is None
+        self.disorder = draw_disorder(m, r.seed, self.realizations) if own else disorder
         d = self.dtype
+        # the state and the per-bond arrays are the disorder's own arrays where the dtype allows
+        # (no second copy); a disorder passed in by the caller is never modified
         self.kappa = _as(d, self.disorder.kappa)
         self.rest = _as(d, self.disorder.rest)
-        self.u = self.disorder.u0.astype(d)
+        self.u = self.disorder.u0.astype(d, copy=not own)
         self.step = 0
         self.status = np.full(len(self.realizations), -1, dtype=np.int64)
         self.drive = drive_profile(m)

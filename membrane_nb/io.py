@@ -118,6 +118,8 @@ def to_dataset(result: RunResult, *, include_timing: bool = True) -> xr.Dataset:
         "noise_tails": "normals by Box-Muller from 32-bit uniforms: |Z| <= 6.66",
         **provenance(),
     }
+    if scene.dt_auto:
+        attrs["dt_auto"] = scene.dt_auto
     if "cvv" in result.data:
         attrs["cvv_note"] = (
             f"rows {o.velocity_correlation.rows[0]}..{o.velocity_correlation.rows[1]} (both included); "

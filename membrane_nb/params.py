@@ -213,6 +213,7 @@ class Scene:
     observe: ObserveParams
     name: str = "scene"
     text: str = ""
+    dt_auto: str = ""  # how run.dt: auto was resolved, if it was
 
     def __post_init__(self) -> None:
         m, r, o = self.model, self.run, self.observe

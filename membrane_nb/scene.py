@@ -11,6 +11,7 @@ starts with the dotted key.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import difflib
 import math
 from collections.abc import Mapping
@@ -51,7 +52,8 @@ SCHEMA: dict[str, dict[str, Any]] = {
     },
     "run": {
         "t_end": "float",
-        "dt": "float",
+        "dt": "dt",
+        "tolerance": "float",
         "integrator": "str",
         "precision": "str",
         "realizations": "int",
@@ -103,6 +105,8 @@ def _list(key: str, v: Any) -> list:
 
 
 def _convert(key: str, v: Any, kind: str) -> Any:
+    if kind == "dt":
+        return "auto" if v == "auto" else _number(key, v, "float")
     if kind in ("int", "float"):
         return _number(key, v, kind)
     if kind == "str":
@@ -162,6 +166,15 @@ def _every(key: str, every: float, t_end: float, dt: float) -> tuple[float, ...]
 
 def _build(raw: dict, name: str) -> Scene:
     conv = _check(raw, SCHEMA, "")
+    run_raw = conv.get("run", {})
+    if run_raw.get("dt") == "auto":
+        from .autodt import choose
+
+        resolved, note = choose(raw, _build)
+        scene = _build(resolved, name)
+        return dataclasses.replace(scene, dt_auto=note)
+    if "tolerance" in run_raw:
+        raise SceneError("run.tolerance: only used with run.dt: auto")
     model = ModelParams(**conv.get("model", {}))
     run = RunParams(**conv.get("run", {}))
     obs = dict(conv.get("observe", {}))

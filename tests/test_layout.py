@@ -17,11 +17,13 @@ ALLOWED = {
     "observables": {"lattice"},
     "engine": {"kernels", "lattice", "model", "observables", "params", "rng"},
     "io": {"engine", "observables", "params"},
-    "scene": {"params"},
+    "scene": {"params", "autodt"},
+    "autodt": {"engine", "params"},
     "stats": set(),
     "api": {"engine", "io", "scene", "params"},
     "sweep": {"engine", "io", "params", "scene", "sweep"},
-    "cli": {"api", "engine", "io", "params", "scene", "stats", "sweep"},
+    "bench": {"engine", "lattice", "scene"},
+    "cli": {"api", "bench", "engine", "io", "params", "scene", "stats", "sweep"},
 }
 
 

@@ -139,6 +139,8 @@ def test_sigkill_at_random_moments_then_resume_equals_uninterrupted(tmp_path):
     def cmd(out):
         return [sys.executable, "-m", "membrane_nb", "sweep", str(sweep_file), "-o", str(out), "--no-progress"]
 
+    # the first run may compile kernels into numba's cache; time the second, as the killed runs are
+    subprocess.run(cmd(tmp_path / "warm"), check=True, capture_output=True, timeout=600)
     t0 = time.perf_counter()
     subprocess.run(cmd(tmp_path / "ref"), check=True, capture_output=True, timeout=600)
     t_ref = time.perf_counter() - t0
@@ -148,7 +150,7 @@ def test_sigkill_at_random_moments_then_resume_equals_uninterrupted(tmp_path):
     finished = []
     for _ in range(5):
         p = subprocess.Popen(cmd(out), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        time.sleep(float(rng.uniform(0.4, 0.9)) * t_ref)
+        time.sleep(float(rng.uniform(0.3, 0.8)) * t_ref)
         p.send_signal(signal.SIGKILL)
         p.wait()
         finished.append(len(list(out.glob("point-*.nc"))) if out.exists() else 0)

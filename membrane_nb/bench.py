@@ -1,0 +1,248 @@
+"""Throughput measurements: bond-updates per second of the step kernels, and a NumPy baseline.
+
+bond-updates/s = bonds x steps x realizations / wall seconds, compilation excluded (a warm-up call
+first, then the median of three timed calls of at least ``seconds / 4`` each). The NumPy baseline
+is the vectorised one-realization script a user would write (``np.bincount`` scatter), measured in
+the same run. ``membrane-nb bench`` runs :func:`quick_suite`; ``benchmarks/throughput.py`` runs the
+full suite and writes ``docs/performance.md``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+
+import numba
+import numpy as np
+
+from .engine import Ensemble
+from .lattice import Lattice
+from .scene import load_scene
+
+
+def bench_scene(
+    N=128,
+    R=1,
+    precision="float64",
+    drive="ldm",
+    sigma=0.2,
+    integrator="euler",
+    dt=0.05,
+    kappa=(0.25, 0.75),
+    epsilon=0.0,
+):
+    """The reference workload of PERFORMANCE.md with one knob changed."""
+    return load_scene(
+        {
+            "model": {
+                "N": N,
+                "drive": drive,
+                "kappa": list(kappa),
+                "sigma": sigma,
+                "xi": 5.0,
+                "delta": 0.025,
+                "epsilon": epsilon,
+            },
+            "run": {"t_end": 1e6 * dt, "dt": dt, "realizations": R, "precision": precision, "integrator": integrator},
+        }
+    )
+
+
+def kernel_rate(scene, threads: int, seconds: float = 1.0) -> float:
+    """Median bond-updates per second of ``Ensemble.advance`` on ``threads`` Numba threads."""
+    numba.set_num_threads(threads)
+    ens = Ensemble(scene)
+    ens.advance(2)  # compile / warm up
+    bonds = Lattice(scene.model.N).n_bonds * scene.run.realizations
+    steps = 4
+    while True:
+        t0 = time.perf_counter()
+        ens.advance(steps)
+        if time.perf_counter() - t0 > seconds / 4:
+            break
+        steps *= 4
+    reps = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        ens.advance(steps)
+        reps.append(time.perf_counter() - t0)
+    return bonds * steps / float(np.median(reps))
+
+
+def numpy_rate(N: int = 128, precision: str = "float64", seconds: float = 0.5) -> float:
+    """Bond-updates per second of a vectorised NumPy Euler-Maruyama step (one realization, LDM)."""
+    dtype = np.dtype(precision)
+    lat = Lattice(N)
+    i, j = lat.bond_cell.T
+    st = lat.bond_stencil.astype(dtype)
+    rng = np.random.default_rng(0)
+    k = (0.25 + 0.5 * rng.random(lat.n_bonds)).astype(dtype)
+    u = np.zeros((N * N, 2), dtype)
+    drive = np.zeros(N * N, dtype)
+    drive[:N] = -1
+    dt_c0 = dtype.type(0.05 / 10)
+    amp = dtype.type(np.sqrt(2 * 0.2 * 0.05) / 10)
+
+    def step():
+        d = st + u[j] - u[i]
+        L = np.sqrt((d * d).sum(axis=1))
+        f = (k * (L - 1) / L)[:, None] * d
+        fx = np.bincount(i, f[:, 0], N * N) - np.bincount(j, f[:, 0], N * N) + drive
+        fy = np.bincount(i, f[:, 1], N * N) - np.bincount(j, f[:, 1], N * N)
+        u[:, 0] += (dt_c0 * fx).astype(dtype)
+        u[:, 1] += (dt_c0 * fy).astype(dtype)
+        u[:N] += amp * rng.standard_normal((N, 2)).astype(dtype)
+
+    step()
+    n, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        step()
+        n += 1
+    return lat.n_bonds * n / (time.perf_counter() - t0)
+
+
+def machine() -> dict:
+    """The conditions a throughput number needs: CPU, threads, numba version and threading layer."""
+    try:
+        layer = numba.threading_layer()
+    except ValueError:
+        layer = "not initialised"
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return {
+        "cpu": cpu,
+        "threads": numba.config.NUMBA_NUM_THREADS,
+        "numba": numba.__version__,
+        "threading_layer": layer,
+        "numpy": np.__version__,
+        "python": platform.python_version(),
+    }
+
+
+def run_cases(cases, seconds: float = 1.0, baseline: bool = True) -> list[dict]:
+    """Measure each case (a dict of :func:`bench_scene` arguments plus ``threads``)."""
+    ncores = numba.config.NUMBA_NUM_THREADS
+    rows, base = [], {}
+    for case in cases:
+        case = dict(case)
+        threads = min(case.pop("threads", 1), ncores)
+        sc = bench_scene(**case)
+        rate = kernel_rate(sc, threads, seconds)
+        row = {
+            **{k: v for k, v in case.items()},
+            "threads": threads,
+            "bond_updates_per_s": rate,
+            "per_core": rate / threads,
+        }
+        if baseline:
+            key = (sc.model.N, sc.run.precision)
+            if key not in base:
+                base[key] = numpy_rate(*key, seconds=seconds / 2)
+            row["numpy_baseline"] = base[key]
+        rows.append(row)
+    numba.set_num_threads(ncores)
+    return rows
+
+
+def quick_suite() -> list[dict]:
+    """Under a minute: the reference workload in both precisions, both drives, 1 and all threads."""
+    n = numba.config.NUMBA_NUM_THREADS
+    cases = [
+        dict(precision=p, drive=d, R=t, threads=t)
+        for p in ("float64", "float32")
+        for d in ("ldm", "pm")
+        for t in sorted({1, n})
+    ]
+    return run_cases(cases, seconds=0.6)
+
+
+def compile_cost() -> dict:
+    """Seconds of the first ``advance`` call in a fresh process: cold (empty cache) and from the cache."""
+    code = (
+        "import time, numba; t0 = time.perf_counter(); import membrane_nb.bench as b; "
+        "e = b.Ensemble(b.bench_scene(N=16)); e.advance(1); print(time.perf_counter() - t0)"
+    )
+    out = {}
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        for label in ("cold", "cached"):
+            p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
+            out[label] = float(p.stdout.strip().splitlines()[-1])
+    return out
+
+
+def table(rows: list[dict]) -> str:
+    """A markdown table of measured rows."""
+    cols = [
+        "N",
+        "R",
+        "precision",
+        "threads",
+        "drive",
+        "sigma",
+        "integrator",
+        "bond_updates_per_s",
+        "per_core",
+        "numpy_baseline",
+    ]
+    defaults = {"N": 128, "R": 1, "precision": "float64", "drive": "ldm", "sigma": 0.2, "integrator": "euler"}
+    head = "| " + " | ".join(c.replace("_", " ") for c in cols) + " |"
+    lines = [head, "|" + "---|" * len(cols)]
+    for r in rows:
+        cells = []
+        for c in cols:
+            v = r.get(c, defaults.get(c, ""))
+            cells.append(f"{v:.3g}" if isinstance(v, float) and c not in ("sigma",) else str(v))
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def write_json(path, rows, extra=None) -> None:
+    with open(path, "w") as fh:
+        json.dump({"machine": machine(), "rows": rows, **(extra or {})}, fh, indent=1)
+
+
+def memory_ratio(R: int = 64, N: int = 128, integrator: str = "euler") -> dict:
+    """Peak resident memory of building and stepping an ensemble, against its state arrays (fresh process).
+
+    Measured from the peak RSS after everything is imported and compiled to the peak after
+    20 steps, so it includes the disorder draw and the kernels' scratch.
+
+    State arrays: displacements u (R, 2, N, N) and per-bond stiffness (R, N-1, 2, N), float64.
+    """
+    code = f"""
+import resource, numpy as np, membrane_nb.bench as b
+warm = b.Ensemble(b.bench_scene(N=8, R=2, integrator={integrator!r}))
+warm.advance(2)  # import and compile everything first
+del warm
+base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+e = b.Ensemble(b.bench_scene(N={N}, R={R}, integrator={integrator!r}))
+state = e.u.nbytes + (e.kappa.nbytes if isinstance(e.kappa, np.ndarray) else 0)
+e.advance(20)
+peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+print(state, base * 1024, peak * 1024)
+"""
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    state, base, peak = (float(x) for x in p.stdout.split())
+    return {
+        "R": R,
+        "N": N,
+        "integrator": integrator,
+        "state_bytes": state,
+        "rss_before": base,
+        "rss_peak": peak,
+        "added": peak - base,
+        "peak_over_state": (peak - base) / state,
+    }
