@@ -8,6 +8,7 @@ Takes about 10 minutes on 2 cores. ``membrane-nb bench`` is the quick version.
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 
 import numba
@@ -63,21 +64,30 @@ def plot(rows, path):
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", default="docs", help="folder for throughput.json, performance_table.md and the plot")
+    p.add_argument(
+        "--tables-only",
+        action="store_true",
+        help="rebuild the tables and plot from OUT/throughput.json (re-measuring only memory and compile)",
+    )
     args = p.parse_args(argv)
     out = Path(args.out)
-    results = {}
-    for name, cases in suites(numba.config.NUMBA_NUM_THREADS).items():
-        results[name] = run_cases(cases, seconds=1.2)
-        print(f"## {name}\n\n{table(results[name])}\n", flush=True)
+    if args.tables_only:
+        saved = json.loads((out / "throughput.json").read_text())
+        results, m = saved["suites"], machine()  # the same machine; names the threading layer
+    else:
+        results = {}
+        for name, cases in suites(numba.config.NUMBA_NUM_THREADS).items():
+            results[name] = run_cases(cases, seconds=1.2)
+            print(f"## {name}\n\n{table(results[name])}\n", flush=True)
+        m = machine()
     comp = compile_cost()
     mem = [memory_ratio(64, 128, "euler"), memory_ratio(64, 128, "heun")]
     write_json(
         out / "throughput.json",
         [r for rows in results.values() for r in rows],
-        {"suites": results, "compile_seconds": comp, "memory": mem},
+        {"suites": results, "compile_seconds": comp, "memory": mem, "machine": m},
     )
     plot(results["lattice size"], out / "throughput_vs_N.png")
-    m = machine()
     lines = [
         f"Machine: {m['cpu']}, {m['threads']} threads; numba {m['numba']}, threading layer "
         f"{m['threading_layer']}; numpy {m['numpy']}; Python {m['python']}.",

@@ -108,6 +108,7 @@ def numpy_rate(N: int = 128, precision: str = "float64", seconds: float = 0.5) -
 
 def machine() -> dict:
     """The conditions a throughput number needs: CPU, threads, numba version and threading layer."""
+    Ensemble(bench_scene(N=4, R=2)).spring_forces()  # starts the threading layer, so that it can be named
     try:
         layer = numba.threading_layer()
     except ValueError:
@@ -192,47 +193,68 @@ def table(rows: list[dict]) -> str:
         "threads",
         "drive",
         "sigma",
+        "kappa",
+        "epsilon",
         "integrator",
         "bond_updates_per_s",
         "per_core",
         "numpy_baseline",
     ]
-    defaults = {"N": 128, "R": 1, "precision": "float64", "drive": "ldm", "sigma": 0.2, "integrator": "euler"}
+    defaults = {
+        "N": 128,
+        "R": 1,
+        "precision": "float64",
+        "drive": "ldm",
+        "sigma": 0.2,
+        "integrator": "euler",
+        "kappa": (0.25, 0.75),
+        "epsilon": 0.0,
+    }
     head = "| " + " | ".join(c.replace("_", " ") for c in cols) + " |"
     lines = [head, "|" + "---|" * len(cols)]
     for r in rows:
         cells = []
         for c in cols:
             v = r.get(c, defaults.get(c, ""))
-            cells.append(f"{v:.3g}" if isinstance(v, float) and c not in ("sigma",) else str(v))
+            if c == "kappa":
+                cells.append(f"{v[0]:g}" if v[0] == v[1] else f"{v[0]:g}-{v[1]:g}")
+            elif isinstance(v, float):
+                cells.append(f"{v:g}" if c in ("sigma", "epsilon") else f"{v:.3g}")
+            else:
+                cells.append(str(v))
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
 def write_json(path, rows, extra=None) -> None:
     with open(path, "w") as fh:
-        json.dump({"machine": machine(), "rows": rows, **(extra or {})}, fh, indent=1)
+        json.dump({"machine": machine(), "rows": rows, **(extra or {})}, fh, indent=1)  # extra may set machine
 
 
 def memory_ratio(R: int = 64, N: int = 128, integrator: str = "euler") -> dict:
     """Peak resident memory of building and stepping an ensemble, against its state arrays (fresh process).
 
-    Measured from the peak RSS after everything is imported and compiled to the peak after
-    20 steps, so it includes the disorder draw and the kernels' scratch.
+    Measured (Linux) from the resident memory after everything is imported and compiled to the
+    peak resident memory (VmHWM, reset just before) over building the ensemble and 20 steps, so it
+    includes the disorder draw and the kernels' scratch.
 
     State arrays: displacements u (R, 2, N, N) and per-bond stiffness (R, N-1, 2, N), float64.
     """
     code = f"""
-import resource, numpy as np, membrane_nb.bench as b
+import numpy as np, membrane_nb.bench as b
+def status(key):
+    for line in open("/proc/self/status"):
+        if line.startswith(key):
+            return int(line.split()[1]) * 1024
 warm = b.Ensemble(b.bench_scene(N=8, R=2, integrator={integrator!r}))
 warm.advance(2)  # import and compile everything first
 del warm
-base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+base = status("VmRSS")
+open("/proc/self/clear_refs", "w").write("5")  # reset the peak (VmHWM) to the current RSS
 e = b.Ensemble(b.bench_scene(N={N}, R={R}, integrator={integrator!r}))
 state = e.u.nbytes + (e.kappa.nbytes if isinstance(e.kappa, np.ndarray) else 0)
 e.advance(20)
-peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-print(state, base * 1024, peak * 1024)
+print(state, base, status("VmHWM"))
 """
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     state, base, peak = (float(x) for x in p.stdout.split())
