@@ -1,0 +1,46 @@
+"""One-dimensional references for the mean row velocity (linear, homogeneous, noise-free limit).
+
+The lattice then behaves like the chain c0 du_n/dt = kappa0 (u_{n+1} - 2 u_n + u_{n-1}) + F_n with
+free ends. ``chain_velocity`` solves that chain exactly; ``continuum_velocity`` evaluates the
+paper's Eqs. 3 (PM) and 4 (LDM) with x = n + 1/2 (the free edge is a mirror half a row outside
+row 0) and, for PM, the amplitude F0 exp(1/(2 xi)) that puts the row forces at x = n + 1/2
+(docs/model.md).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.special import erf, erfc
+
+
+def chain_velocity(N: int, kappa0: float, c0: float, force: np.ndarray, t: float) -> np.ndarray:
+    """Exact velocity v_n(t) of the free discrete chain started at rest, by eigendecomposition.
+
+    Parameters
+    ----------
+    N : rows; kappa0 [f0/a0]; c0 [f0 t0/a0]; force : (N,) mean force per row [f0]; t [t0]
+
+    Returns
+    -------
+    (N,) velocity [a0/t0]
+    """
+    L = np.diag(np.full(N, -2.0)) + np.diag(np.ones(N - 1), 1) + np.diag(np.ones(N - 1), -1)
+    L[0, 0] = L[-1, -1] = -1.0
+    lam, vec = np.linalg.eigh(kappa0 / c0 * L)
+    return vec @ (np.exp(lam * t) * (vec.T @ (np.asarray(force) / c0)))
+
+
+def continuum_velocity(
+    drive: str, n: np.ndarray, t: float, F0: float, c0: float, kappa0: float, xi: float = 5.0
+) -> np.ndarray:
+    """Eq. 4 (LDM) or Eq. 3 (PM) at x = n + 1/2 for the infinite sheet [a0/t0]."""
+    x = np.asarray(n, dtype=float) + 0.5
+    if drive == "ldm":
+        return -F0 / np.sqrt(c0 * np.pi * kappa0) * np.exp(-c0 * x**2 / (4 * kappa0 * t)) / np.sqrt(t)
+    F0p = F0 * np.exp(0.5 / xi)
+    xt, tau = x / xi, kappa0 * t / (c0 * xi**2)
+    return (
+        -(F0p / (2 * c0))
+        * np.exp(tau - xt)
+        * (1 + erf((xt - 2 * tau) / (2 * np.sqrt(tau))) + np.exp(2 * xt) * erfc((xt + 2 * tau) / (2 * np.sqrt(tau))))
+    )
