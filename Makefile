@@ -4,7 +4,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: setup demo test test-all lint format bench clean
+.PHONY: setup demo test test-all lint format bench clean reproduce
 
 setup: $(STAMP)
 
@@ -39,3 +39,11 @@ bench: $(STAMP)
 clean:
 	rm -rf out .pytest_cache
 	find . -name __pycache__ -prune -exec rm -rf {} +
+
+# Runs every figure scene and draws every panel into out/figures (about 3 minutes on 2 cores).
+FIGURE_SCENES := fig2-ldm fig2-pm fig3-homogeneous fig3-heterogeneous fig4-eps015 fig4-eps045 fig5-swirls
+reproduce: $(STAMP)
+	mkdir -p out/figures
+	for s in $(FIGURE_SCENES); do $(VENV)/bin/membrane-nb run $$s -o out/$$s.nc --force || exit 1; done
+	for s in $(FIGURE_SCENES); do $(VENV)/bin/membrane-nb figures out/$$s.nc -o out/figures || exit 1; done
+	$(PY) docs/examples/reproduction_numbers.py out | tee out/reproduction_numbers.txt

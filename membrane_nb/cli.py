@@ -30,6 +30,9 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--force", action="store_true", help="overwrite an existing output file")
     r.add_argument("--progress", action="store_true", help="show a progress bar")
     sub.add_parser("scenes", help="list the built-in scenes")
+    f = sub.add_parser("figures", help="draw the paper's panels that a run dataset supports (PNG)")
+    f.add_argument("result", help="netCDF file written by membrane-nb run")
+    f.add_argument("-o", "--output", default="figures", help="folder for the PNG files (default: figures)")
     b = sub.add_parser("bench", help="measure kernel throughput (under a minute) and print the table")
     b.add_argument("--json", help="also write the results to this JSON file")
     w = sub.add_parser("sweep", help="run a parameter sweep into one labelled dataset (resumable)")
@@ -89,6 +92,16 @@ def _bench(args) -> int:
     return 0
 
 
+def _figures(args) -> int:
+    from .figures import draw
+
+    if not Path(args.result).is_file():
+        raise FileNotFoundError(f"{args.result}: no such file")
+    for p in draw(args.result, args.output):
+        print(f"wrote {p}")
+    return 0
+
+
 def _scenes() -> int:
     from .scene import builtin_names, describe
 
@@ -112,6 +125,8 @@ def main(argv: list[str] | None = None) -> int:
             return _sweep(args)
         if args.command == "bench":
             return _bench(args)
+        if args.command == "figures":
+            return _figures(args)
         return _scenes()
     except SceneError as exc:
         where = getattr(args, "scene", None)

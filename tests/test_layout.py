@@ -22,11 +22,11 @@ ALLOWED = {
     "stats": set(),
     "units": set(),
     "theory": set(),
-    "figures": {"scene", "stats", "theory", "params"},
+    "figures": {"scene", "theory"},
     "api": {"engine", "io", "scene", "params"},
     "sweep": {"engine", "io", "params", "scene", "sweep"},
     "bench": {"engine", "lattice", "scene"},
-    "cli": {"api", "bench", "engine", "io", "params", "scene", "stats", "sweep"},
+    "cli": {"api", "bench", "engine", "figures", "io", "params", "scene", "stats", "sweep"},
 }
 
 

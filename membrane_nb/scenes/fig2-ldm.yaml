@@ -15,7 +15,7 @@ run:
   dt: 0.1
   integrator: euler
   precision: float64
-  realizations: 8
+  realizations: 16
   seed: 2012
 observe:
   row_velocity: {times: [100, 1000]}

@@ -15,7 +15,7 @@ run:
   dt: 0.1
   integrator: euler
   precision: float64
-  realizations: 16
+  realizations: 64
   seed: 2012
 observe:
   traction: {layers: [18, 19], times: [300]}

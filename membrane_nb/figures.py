@@ -1,0 +1,180 @@
+"""``membrane-nb figures``: draw what a run dataset holds, as the paper's panels (PNG).
+
+matplotlib is an optional dependency (``pip install membrane_nb[plot]``). Each panel is drawn
+only when its variables are in the dataset:
+
+- 2a ``vx_row``: -<V_X> against row, with Eq. 4 (LDM) or Eq. 3 (PM) and the exact discrete chain;
+- 2b ``phi``: the phi_n kymograph over row and time; 2c ``Phi``: Phi(t) with t^(1/2) and t fits;
+- 3/4 ``traction``: P(T_X), P(T_Y) on a log scale per layer, with Gaussian fits;
+- 5 ``cvv``: C_vv against lag along Y and both diagonals, with the velocity field of an 8 x 8
+  bulk region from ``velocity`` when a snapshot was taken.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+import yaml
+
+from .scene import load_scene
+from .theory import chain_velocity, continuum_velocity
+
+
+def _plt():
+    try:
+        import matplotlib
+    except ImportError:  # pragma: no cover - exercised only without the extra
+        raise SystemExit("membrane-nb figures needs matplotlib: pip install 'membrane_nb[plot]'") from None
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _scene(ds):
+    return load_scene(yaml.safe_load(ds.attrs["scene_yaml"]))
+
+
+def fig2a(ds, plt):
+    sc = _scene(ds)
+    m = sc.model
+    kappa0 = 0.5 * (m.kappa_min + m.kappa_max)
+    v = -ds["vx_row"].mean("realization")
+    n = ds["row"].values
+    force = -m.F0 * (np.exp(-n / m.xi) if m.drive == "pm" else (n == 0).astype(float))
+    fig, ax = plt.subplots(figsize=(5, 3.6))
+    for i, t in enumerate(v["t_row_velocity"].values):
+        if t <= 0:
+            continue
+        line = ax.semilogy(n, v.isel(t_row_velocity=i), "o", ms=3, label=f"engine, t = {t:g}")[0]
+        ax.semilogy(
+            n,
+            -continuum_velocity(m.drive, n, t, m.F0, m.c0, kappa0, m.xi),
+            "-",
+            color=line.get_color(),
+            lw=1,
+            label=f"Eq. {'3' if m.drive == 'pm' else '4'}, t = {t:g}",
+        )
+        ax.semilogy(
+            n, -chain_velocity(m.N, kappa0, m.c0, force, t), ":", color=line.get_color(), lw=1.5, label="exact chain"
+        )
+    ax.set_ylim(1e-6, 3 * float(v.max()))
+    ax.set_xlabel("row n")
+    ax.set_ylabel("-<V_X> [a0/t0]")
+    ax.set_title(f"Fig. 2a, {m.drive.upper()} (kappa0 = {kappa0:g} in the 1-D curves)", fontsize=9)
+    ax.legend(fontsize=6)
+    return {"fig2a_row_velocity": fig}
+
+
+def fig2bc(ds, plt):
+    out = {}
+    phi = ds["phi"].mean("realization")
+    t = phi["t_order_parameter"].values
+    fig, ax = plt.subplots(figsize=(5, 3.6))
+    im = ax.pcolormesh(phi["row"].values, t, phi.values, shading="auto", cmap="viridis")
+    fig.colorbar(im, ax=ax, label="phi_n")
+    ax.set_xlabel("row n")
+    ax.set_ylabel("t [t0]")
+    ax.set_title("Fig. 2b, local order parameter", fontsize=9)
+    out["fig2b_phi_kymograph"] = fig
+    Phi = ds["Phi"].mean("realization").values
+    fig, ax = plt.subplots(figsize=(5, 3.6))
+    ax.plot(t, Phi, "o", ms=3, label="engine")
+    ok = t > 0
+    s = float((np.sqrt(t[ok]) * Phi[ok]).sum() / t[ok].sum())
+    b = float((t[ok] * Phi[ok]).sum() / (t[ok] ** 2).sum())
+    ax.plot(t, s * np.sqrt(t), "-", label=f"{s:.4f} t^(1/2)")
+    ax.plot(t, b * t, "--", label=f"{b:.2e} t")
+    ax.set_xlabel("t [t0]")
+    ax.set_ylabel("Phi")
+    ax.set_title("Fig. 2c, global order parameter", fontsize=9)
+    ax.legend(fontsize=7)
+    out["fig2c_Phi"] = fig
+    return out
+
+
+def fig34(ds, plt):
+    out = {}
+    tr = ds["traction"]
+    for it, t in enumerate(tr["t_traction"].values):
+        fig, axes = plt.subplots(1, 2, figsize=(8, 3.4))
+        for ax, comp in zip(axes, ("x", "y"), strict=True):
+            for layer in tr["layer"].values:
+                x = tr.isel(t_traction=it).sel(layer=layer, component=comp).values.ravel() * 1e3
+                hist, edges = np.histogram(x, bins=40, density=True)
+                mid = 0.5 * (edges[1:] + edges[:-1])
+                keep = hist > 0
+                line = ax.semilogy(mid[keep], hist[keep], "o", ms=3, label=f"layer {layer}")[0]
+                mu, sd = x.mean(), x.std()
+                g = np.exp(-((mid - mu) ** 2) / (2 * sd**2)) / (sd * np.sqrt(2 * np.pi))
+                ax.semilogy(mid, g, "-", color=line.get_color(), lw=1, label=f"Gaussian, layer {layer}")
+            ax.set_xlabel(f"T_{comp.upper()} [1e-3 f0]")
+            ax.set_ylabel("probability density")
+            ax.legend(fontsize=6)
+        fig.suptitle(f"Figs. 3/4, traction distributions at t = {t:g}", fontsize=9)
+        fig.tight_layout()
+        out[f"fig34_traction_t{t:g}"] = fig
+    return out
+
+
+def fig5(ds, plt):
+    c = ds["cvv"]
+    fig, ax = plt.subplots(figsize=(7, 3.8))
+    styles = {"y": "-o", "diag_p": "-s", "diag_m": "-^"}
+    for it, t in enumerate(c["t_velocity_correlation"].values):
+        for d in c["direction"].values:
+            ax.plot(
+                c["lag"],
+                c.isel(t_velocity_correlation=it).sel(direction=d),
+                styles[str(d)],
+                ms=3,
+                label=f"{d}, t = {t:g}",
+            )
+    ax.axhline(0, color="gray", lw=0.5)
+    ax.set_xlabel("lag (cells along Y, bonds along a diagonal)")
+    ax.set_ylabel("C_vv")
+    ax.set_title("Fig. 5, velocity correlation", fontsize=9)
+    ax.legend(fontsize=6, loc="center left", bbox_to_anchor=(1.0, 0.5))
+    if "velocity" in ds:
+        N = ds.sizes["row"] if "row" in ds.sizes else int(np.sqrt(ds.sizes["cell"]))
+        lo = int(ds.attrs.get("cvv_note", "rows 40..").split()[1].split("..")[0]) if "cvv_note" in ds.attrs else 40
+        rows = np.arange(lo, lo + 8)
+        cols = np.arange(N // 2 - 4, N // 2 + 4)
+        cells = (rows[:, None] * N + cols[None, :]).ravel()
+        pos = ds["position"].isel(realization=0, t_snapshot=-1).values[cells]
+        vel = ds["velocity"].isel(realization=0, t_snapshot=-1).values[cells]
+        inset = ax.inset_axes([0.58, 0.52, 0.4, 0.45])
+        inset.quiver(pos[:, 1], pos[:, 0], vel[:, 1], vel[:, 0], angles="xy")
+        inset.set_xticks([])
+        inset.set_yticks([])
+        inset.set_title("8 x 8 bulk velocities (Y across, X down)", fontsize=5)
+    return {"fig5_cvv": fig}
+
+
+def draw(path: str | Path, out_dir: str | Path) -> list[Path]:
+    """Draw every panel the dataset at ``path`` supports into ``out_dir``; returns the PNG paths."""
+    plt = _plt()
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with xr.open_dataset(path) as ds:
+        ds = ds.load()
+    figs = {}
+    if "vx_row" in ds:
+        figs.update(fig2a(ds, plt))
+    if "phi" in ds:
+        figs.update(fig2bc(ds, plt))
+    if "traction" in ds:
+        figs.update(fig34(ds, plt))
+    if "cvv" in ds:
+        figs.update(fig5(ds, plt))
+    stem = Path(path).stem
+    written = []
+    for name, fig in figs.items():
+        p = out_dir / f"{stem}_{name}.png"
+        fig.tight_layout()
+        fig.savefig(p, dpi=110)
+        plt.close(fig)
+        written.append(p)
+    return written
