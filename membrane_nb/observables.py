@@ -195,3 +195,25 @@ def velocity_correlation(v: np.ndarray, rows: tuple[int, int], max_lag: int) -> 
             row = row + 1
     cvv = out / v2 if v2 > 0 else np.zeros_like(out)
     return cvv, pairs
+
+
+def reference_markdown() -> str:
+    """The observable reference (docs/observables.md), generated from this registry."""
+    lines = [
+        "# Observables",
+        "",
+        "Generated from `membrane_nb.observables` by `python -m membrane_nb.observables > docs/observables.md`.",
+        "Units are model units (length a0, time t0, force f0; `1` is dimensionless).",
+        "",
+        "| scene key (observe:) | variable | dims | units | meaning |",
+        "|---|---|---|---|---|",
+    ]
+    for key, names in OBSERVABLES.items():
+        for name in names:
+            v = VARIABLES[name]
+            lines.append(f"| `{key}` | `{name}` | {', '.join(v.dims)} | {v.units} | {v.long_name} |")
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    print(reference_markdown(), end="")

@@ -141,3 +141,10 @@ def test_divergence_is_reported_with_realization_step_and_time():
     sc = tiny_scene(**{"run.dt": 8.0, "run.allow_unstable_dt": True, "run.t_end": 800.0, "model.kappa": 1.0})
     with pytest.raises(DivergenceError, match=r"realization \d+ diverged .* at step \d+, t = "):
         Ensemble(sc).run()
+
+
+def test_observable_reference_is_generated_from_the_registry():
+    from pathlib import Path
+
+    doc = Path(__file__).resolve().parents[1] / "docs" / "observables.md"
+    assert doc.read_text() == obs.reference_markdown(), "regenerate: python -m membrane_nb.observables"
