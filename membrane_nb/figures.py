@@ -87,6 +87,10 @@ def fig2bc(ds, plt):
     b = float((t[ok] * Phi[ok]).sum() / (t[ok] ** 2).sum())
     ax.plot(t, s * np.sqrt(t), "-", label=f"{s:.4f} t^(1/2)")
     ax.plot(t, b * t, "--", label=f"{b:.2e} t")
+    late = t >= 50
+    if late.sum() >= 2:
+        slope, offset = np.polyfit(t[late], Phi[late], 1)
+        ax.plot(t[late], offset + slope * t[late], ":", label=f"{offset:.3f} + {slope:.2e} t (t >= 50)")
     ax.set_xlabel("t [t0]")
     ax.set_ylabel("Phi")
     ax.set_title("Fig. 2c, global order parameter", fontsize=9)

@@ -40,6 +40,10 @@ for name in ("fig2-ldm", "fig2-pm"):
         f" Phi = c t: c = {lin.mean():.3e}; max |residual| sqrt fit {resid_sqrt:.3f}, linear fit {resid_lin:.3f};"
         f" Phi(10) = {mean[np.searchsorted(t, 10.0)]:.3f}, Phi(1000) = {mean[-1]:.3f}"
     )
+    late = t >= 50
+    slope, offset = np.polyfit(t[late], mean[late], 1)
+    resid_aff = np.abs(mean[late] - (offset + slope * t[late])).max()
+    print(f"  Phi = a + b t for t >= 50: a = {offset:.4f}, b = {slope:.3e}, max |residual| {resid_aff:.4f}")
     v = -ds["vx_row"].values  # (R, T, N)
     eq_name = "3" if m.drive == "pm" else "4"
     for i, tt in enumerate(ds["t_row_velocity"].values):
