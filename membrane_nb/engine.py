@@ -109,6 +109,7 @@ class Ensemble:
             d.type(runaway_limit(m, r.t_end)),
         )
         self._drive_d = self.drive.astype(d)
+        self._amp_d = self.amp.astype(d)
         self.records: dict[str, list[np.ndarray]] = defaultdict(list)
         self.record_times: dict[str, list[float]] = defaultdict(list)
         self.kernel_seconds = 0.0
@@ -155,7 +156,7 @@ class Ensemble:
                 self.kappa,
                 self.rest,
                 self._drive_d,
-                self.amp,
+                self._amp_d,
                 self.n_noise,
                 self.n_mobile,
                 self.keys,

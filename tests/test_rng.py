@@ -32,7 +32,8 @@ def test_normals_have_gaussian_moments_and_documented_tails():
     assert abs(x.var() - 1) < 5 * math.sqrt(2 / n)
     assert abs(stats.kurtosis(x)) < 5 * math.sqrt(24 / n)
     assert stats.kstest(x, "norm").pvalue > 1e-3
-    assert np.abs(x).max() <= math.sqrt(64 * math.log(2)) + 1e-12
+    # sqrt(-2 ln 2^-32) = sqrt(64 ln 2), plus float32 rounding of the transform
+    assert np.abs(x).max() <= math.sqrt(64 * math.log(2)) * (1 + 1e-6)
     assert abs(np.corrcoef(z[:, 0], z[:, 1])[0, 1]) < 5 / math.sqrt(z.shape[0])
 
 
@@ -65,32 +66,51 @@ def test_keys_reject_negative_seeds():
         stream_key(-1, Stream.NOISE, 0)
 
 
-def test_polynomial_log_and_sincos_match_numpy_to_rounding():
+def test_float32_log_and_sincos_match_numpy_to_float32_rounding():
     from membrane_nb.kernels._jit import jit
-    from membrane_nb.kernels.counter_rng import cos_sin_turn, log_count
+    from membrane_nb.kernels.counter_rng import cos_sin_turn32, log32
 
     @jit(cache=False)
-    def logs(j, out):
-        for i in range(j.shape[0]):
-            out[i] = log_count(j[i])
+    def logs(x, out):
+        for i in range(x.shape[0]):
+            out[i] = log32(x[i])
 
     @jit(cache=False)
     def turns(k, c, s):
         for i in range(k.shape[0]):
-            c[i], s[i] = cos_sin_turn(k[i])
+            c[i], s[i] = cos_sin_turn32(k[i])
 
     rng = np.random.default_rng(3)
-    j = np.concatenate([np.arange(1, 3000), rng.integers(1, 2**32 + 1, 50_000), [2**31, 2**31 + 1, 2**32]])
-    j = j.astype(np.float64)
-    got = np.empty_like(j)
-    logs(j, got)
-    np.testing.assert_allclose(got, np.log(j), rtol=4e-16, atol=4e-16)
+    # the arguments Box-Muller feeds it: (j + 1) 2^-32, j a 32-bit integer
+    j = np.concatenate([np.arange(3000), rng.integers(0, 2**32, 50_000), [2**31 - 1, 2**31, 2**32 - 1]])
+    x = ((j + 1).astype(np.float32) * np.float32(2.0**-32)).astype(np.float32)
+    got = np.empty_like(x)
+    logs(x, got)
+    exact = np.log(x.astype(np.float64))
+    # a few float32 ulps of |ln x| (and of 1 near x = 1, where ln x -> 0)
+    np.testing.assert_allclose(got, exact, rtol=4 * 2.0**-23, atol=2.0**-24)
     k = np.concatenate(
         [np.arange(3000), rng.integers(0, 2**32, 50_000), [2**30 - 1, 2**30, 2**31, 3 * 2**30, 2**32 - 1]]
-    )
-    k = k.astype(np.uint64)
-    c, s = np.empty(k.size), np.empty(k.size)
+    ).astype(np.uint64)
+    c, s = np.empty(k.size, np.float32), np.empty(k.size, np.float32)
     turns(k, c, s)
     angle = 2 * np.pi * k.astype(np.float64) / 2**32
-    np.testing.assert_allclose(c, np.cos(angle), atol=1e-15)
-    np.testing.assert_allclose(s, np.sin(angle), atol=1e-15)
+    np.testing.assert_allclose(c, np.cos(angle), atol=3 * 2.0**-24)
+    np.testing.assert_allclose(s, np.sin(angle), atol=3 * 2.0**-24)
+
+
+def test_kernel_noise_rows_are_the_reference_normal_pairs():
+    """The two-loop row generator of the step kernel gives exactly normal_pair's numbers."""
+    from membrane_nb.kernels._jit import jit
+    from membrane_nb.kernels.step import row_noise
+
+    @jit(cache=False)
+    def row(key, step, n, N, bits, z):
+        row_noise(key, step, n, N, bits, z)
+
+    N, step, n = 64, 12345, 7
+    bits, z = np.empty((2, N), np.uint32), np.empty((2, N), np.float32)
+    row(KEY, step, n, N, bits, z)
+    ref = np.empty((N, 2))
+    fill_normal_pairs(KEY, (step * N + n) * N, ref)
+    np.testing.assert_array_equal(z.T.astype(np.float64), ref)

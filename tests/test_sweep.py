@@ -126,7 +126,7 @@ def test_serial_and_two_worker_cluster_give_identical_results(tmp_path):
 
 
 def test_sigkill_at_random_moments_then_resume_equals_uninterrupted(tmp_path):
-    # points of about 0.2 s after a start-up of about 2 s, so that kills land inside the sweep
+    # points of about 0.2 s each, so that kills land inside the sweep
     heavier = {
         "model.N": 32,
         "run.t_end": 1000.0,
@@ -139,22 +139,28 @@ def test_sigkill_at_random_moments_then_resume_equals_uninterrupted(tmp_path):
     def cmd(out):
         return [sys.executable, "-m", "membrane_nb", "sweep", str(sweep_file), "-o", str(out), "--no-progress"]
 
-    # the first run may compile kernels into numba's cache; time the second, as the killed runs are
-    subprocess.run(cmd(tmp_path / "warm"), check=True, capture_output=True, timeout=600)
-    t0 = time.perf_counter()
     subprocess.run(cmd(tmp_path / "ref"), check=True, capture_output=True, timeout=600)
-    t_ref = time.perf_counter() - t0
     ref = xr.open_dataset(tmp_path / "ref" / "sweep.nc").load()
     out = tmp_path / "killed"
+
+    def n_done():
+        return len(list(out.glob("point-*.nc"))) if out.exists() else 0
+
     rng = np.random.default_rng(4)
     finished = []
     for _ in range(5):
+        before = n_done()
         p = subprocess.Popen(cmd(out), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        time.sleep(float(rng.uniform(0.3, 0.8)) * t_ref)
+        # wait for this run to finish one new point (however long start-up and compilation take),
+        # then kill it at a random moment inside the next points or while it writes one
+        deadline = time.monotonic() + 600
+        while n_done() == before and p.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.005)
+        time.sleep(float(rng.uniform(0.0, 0.3)))
         p.send_signal(signal.SIGKILL)
         p.wait()
-        finished.append(len(list(out.glob("point-*.nc"))) if out.exists() else 0)
-    assert any(0 < n < 16 for n in finished), (finished, t_ref)  # kills that hit the sweep part way
+        finished.append(n_done())
+    assert any(0 < n < 16 for n in finished), finished  # kills that hit the sweep part way
     done = subprocess.run(cmd(out), capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr
     xr.testing.assert_identical(_results(ref), _results(xr.open_dataset(out / "sweep.nc").load()))

@@ -70,47 +70,81 @@ def _pick_overload(x, i):
     return lambda x, i: x
 
 
-def float_bits(x):
-    """The IEEE-754 bits of a float64 as int64 (a reinterpretation, no conversion)."""
-    return np.float64(x).view(np.int64)
+def pick3(x, i, j, k):
+    """``x[i, j, k]`` for an array, ``x`` itself for a scalar (see :func:`pick`).
+
+    Kernels index element-wise through ``pick3`` rather than taking
+    row views with ``pick``: every view inside a loop costs an atomic
+    reference-count increment and decrement (measured: 20 % of a float64 and
+    40 % of a float32 bond loop over one row pair).
+    """
+    if isinstance(x, np.ndarray):
+        return x[i, j, k]
+    return x
 
 
-def bits_float(i):
-    """The float64 whose IEEE-754 bits are the int64 ``i``."""
-    return np.int64(i).view(np.float64)
+@overload(pick3, inline="always")
+def _pick3_overload(x, i, j, k):
+    if isinstance(x, numba.types.Array):
+        return lambda x, i, j, k: x[i, j, k]
+    return lambda x, i, j, k: x
+
+
+def scaled(amp, z, i, m):
+    """``amp * z[i, m]`` for an array ``z``; ``z`` itself for a scalar ``z`` (a row without noise)."""
+    if isinstance(z, np.ndarray):
+        return amp * z[i, m]
+    return z
+
+
+@overload(scaled, inline="always")
+def _scaled_overload(amp, z, i, m):
+    if isinstance(z, numba.types.Array):
+        return lambda amp, z, i, m: amp * z[i, m]
+    return lambda amp, z, i, m: z
+
+
+def float32_bits(x):
+    """The IEEE-754 bits of a float32 as int32 (a reinterpretation, no conversion)."""
+    return np.float32(x).view(np.int32)
+
+
+def bits_float32(i):
+    """The float32 whose IEEE-754 bits are the int32 ``i``."""
+    return np.int32(i).view(np.float32)
 
 
 @intrinsic
-def _bitcast_f64_i64(typingctx, x):
-    if x != numba.types.float64:
+def _bitcast_f32_i32(typingctx, x):
+    if x != numba.types.float32:
         return None
 
     def codegen(context, builder, signature, args):
-        return builder.bitcast(args[0], context.get_value_type(numba.types.int64))
+        return builder.bitcast(args[0], context.get_value_type(numba.types.int32))
 
-    return numba.types.int64(x), codegen
+    return numba.types.int32(x), codegen
 
 
 @intrinsic
-def _bitcast_i64_f64(typingctx, i):
-    if i != numba.types.int64:
+def _bitcast_i32_f32(typingctx, i):
+    if i != numba.types.int32:
         return None
 
     def codegen(context, builder, signature, args):
-        return builder.bitcast(args[0], context.get_value_type(numba.types.float64))
+        return builder.bitcast(args[0], context.get_value_type(numba.types.float32))
 
-    return numba.types.float64(i), codegen
+    return numba.types.float32(i), codegen
 
 
-@overload(float_bits, inline="always")
-def _float_bits_overload(x):
-    if x == numba.types.float64:
-        return lambda x: _bitcast_f64_i64(x)
+@overload(float32_bits, inline="always")
+def _float32_bits_overload(x):
+    if x == numba.types.float32:
+        return lambda x: _bitcast_f32_i32(x)
     return None
 
 
-@overload(bits_float, inline="always")
-def _bits_float_overload(i):
-    if i == numba.types.int64:
-        return lambda i: _bitcast_i64_f64(i)
+@overload(bits_float32, inline="always")
+def _bits_float32_overload(i):
+    if i == numba.types.int32:
+        return lambda i: _bitcast_i32_f32(i)
     return None

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._jit import jit, pick
+from ._jit import jit, pick3, scaled
 
 
 @jit(inline="always")
@@ -34,13 +34,16 @@ def spring(k, l0, dx, dy, tiny):
 
 
 @jit(inline="always")
-def pair_forces(ux, uy, kap, rest, n, h, tiny, ax, ay, bx, by):
+def pair_forces(u, kap, rest, n, h, tiny, pairs, c):
     """Forces of the bonds between rows n and n + 1 on their row-n ends.
+
+    Every array is indexed element by element (no row views, see
+    :func:`membrane_nb.kernels._jit.pick3`).
 
     Parameters
     ----------
-    ux, uy : (N, N) array [length]
-        Displacements of one realization.
+    u : (2, N, N) array [length]
+        Displacements of one realization (x, y).
     kap, rest : (N - 1, 2, N) array or scalar
         Stiffness [force/length] and rest length [length] per bond, or one
         value for every bond.
@@ -50,47 +53,77 @@ def pair_forces(ux, uy, kap, rest, n, h, tiny, ax, ay, bx, by):
         a0 / sqrt(2) [length].
     tiny : scalar
         Floor of the squared bond length [length^2].
-    ax, ay, bx, by : (N,) array, output
-        Force of bond a / b of cell (n, m) on that cell; the partner in row
-        n + 1 receives the opposite force.
+    pairs : (2, 4, N) array, output
+        ``pairs[c, 0:2, m]`` = force (x, y) of bond a of cell (n, m) on that
+        cell, ``pairs[c, 2:4, m]`` that of bond b; the partner in row n + 1
+        receives the opposite force.
+    c : int
+        Which plane of ``pairs`` to fill.
     """
-    N = ux.shape[1]
-    xi = ux[n]
-    yi = uy[n]
-    xj = ux[n + 1]
-    yj = uy[n + 1]
-    kn = pick(kap, n)
-    ln = pick(rest, n)
-    ka = pick(kn, 0)
-    kb = pick(kn, 1)
-    la = pick(ln, 0)
-    lb = pick(ln, 1)
+    N = u.shape[2]
+    j = n + 1
     if n % 2 == 0:
         # a -> column m - 1 (wraps at m = 0), b -> column m
         for m in range(1, N):
-            fx, fy = spring(pick(ka, m), pick(la, m), h + xj[m - 1] - xi[m], yj[m - 1] - yi[m] - h, tiny)
-            ax[m] = fx
-            ay[m] = fy
-        fx, fy = spring(pick(ka, 0), pick(la, 0), h + xj[N - 1] - xi[0], yj[N - 1] - yi[0] - h, tiny)
-        ax[0] = fx
-        ay[0] = fy
+            fx, fy = spring(
+                pick3(kap, n, 0, m),
+                pick3(rest, n, 0, m),
+                h + u[0, j, m - 1] - u[0, n, m],
+                u[1, j, m - 1] - u[1, n, m] - h,
+                tiny,
+            )
+            pairs[c, 0, m] = fx
+            pairs[c, 1, m] = fy
+        fx, fy = spring(
+            pick3(kap, n, 0, 0),
+            pick3(rest, n, 0, 0),
+            h + u[0, j, N - 1] - u[0, n, 0],
+            u[1, j, N - 1] - u[1, n, 0] - h,
+            tiny,
+        )
+        pairs[c, 0, 0] = fx
+        pairs[c, 1, 0] = fy
         for m in range(N):
-            fx, fy = spring(pick(kb, m), pick(lb, m), h + xj[m] - xi[m], h + yj[m] - yi[m], tiny)
-            bx[m] = fx
-            by[m] = fy
+            fx, fy = spring(
+                pick3(kap, n, 1, m),
+                pick3(rest, n, 1, m),
+                h + u[0, j, m] - u[0, n, m],
+                h + u[1, j, m] - u[1, n, m],
+                tiny,
+            )
+            pairs[c, 2, m] = fx
+            pairs[c, 3, m] = fy
     else:
         # a -> column m, b -> column m + 1 (wraps at m = N - 1)
         for m in range(N):
-            fx, fy = spring(pick(ka, m), pick(la, m), h + xj[m] - xi[m], yj[m] - yi[m] - h, tiny)
-            ax[m] = fx
-            ay[m] = fy
+            fx, fy = spring(
+                pick3(kap, n, 0, m),
+                pick3(rest, n, 0, m),
+                h + u[0, j, m] - u[0, n, m],
+                u[1, j, m] - u[1, n, m] - h,
+                tiny,
+            )
+            pairs[c, 0, m] = fx
+            pairs[c, 1, m] = fy
         for m in range(N - 1):
-            fx, fy = spring(pick(kb, m), pick(lb, m), h + xj[m + 1] - xi[m], h + yj[m + 1] - yi[m], tiny)
-            bx[m] = fx
-            by[m] = fy
-        fx, fy = spring(pick(kb, N - 1), pick(lb, N - 1), h + xj[0] - xi[N - 1], h + yj[0] - yi[N - 1], tiny)
-        bx[N - 1] = fx
-        by[N - 1] = fy
+            fx, fy = spring(
+                pick3(kap, n, 1, m),
+                pick3(rest, n, 1, m),
+                h + u[0, j, m + 1] - u[0, n, m],
+                h + u[1, j, m + 1] - u[1, n, m],
+                tiny,
+            )
+            pairs[c, 2, m] = fx
+            pairs[c, 3, m] = fy
+        fx, fy = spring(
+            pick3(kap, n, 1, N - 1),
+            pick3(rest, n, 1, N - 1),
+            h + u[0, j, 0] - u[0, n, N - 1],
+            h + u[1, j, 0] - u[1, n, N - 1],
+            tiny,
+        )
+        pairs[c, 2, N - 1] = fx
+        pairs[c, 3, N - 1] = fy
 
 
 @jit(inline="always")
@@ -139,37 +172,36 @@ def row_force(n, N, pairs, drive_n, out, c_out):
 
 
 @jit(inline="always")
-def _step_cell(u, n, m, c, fx, fy, wx, wy, limit):
-    """u[:, n, m] += c * (fx, fy) + w; True when a new value is non-finite or beyond ``limit``."""
-    x = u[0, n, m] + c * fx + pick(wx, m)
-    y = u[1, n, m] + c * fy + pick(wy, m)
+def _step_cell(u, n, m, c, fx, fy, amp, z, limit):
+    """u[:, n, m] += c * (fx, fy) + amp z[:, m]; True when a new value is non-finite or beyond ``limit``."""
+    x = u[0, n, m] + c * fx + scaled(amp, z, 0, m)
+    y = u[1, n, m] + c * fy + scaled(amp, z, 1, m)
     u[0, n, m] = x
     u[1, n, m] = y
     return (not (abs(x) < limit)) | (not (abs(y) < limit))
 
 
 @jit(inline="always")
-def row_step(n, N, pairs, drive_n, c, w, u, limit):
-    """Fused Euler update of row n of ``u`` (2, N, N): u += c * (total force) + w, one pass.
+def row_step(n, N, pairs, drive_n, c, amp, z, u, limit):
+    """Fused Euler update of row n of ``u`` (2, N, N): u += c * (total force) + amp * z, one pass.
 
-    ``w`` is the (2, N) noise displacement of the row, or the scalar 0 for a
-    row without noise (a separate compiled specialisation). Returns True when
-    a new value is non-finite or beyond ``limit``.
+    ``z`` is the (2, N) float32 array of standard normals of the row and
+    ``amp`` their amplitude [length], or ``z`` is the scalar 0 for a row without
+    noise (a separate compiled specialisation that ignores ``amp``). Returns
+    True when a new value is non-finite or beyond ``limit``.
     """
     k = n % 2
     p = 1 - k
     zero = drive_n - drive_n
-    wx = pick(w, 0)
-    wy = pick(w, 1)
     bad = False
     if k == 1:
         for m in range(N - 1):
             fx, fy = _cell_force(pairs, k, p, drive_n, zero, m, m + 1, m)
-            bad = bad | _step_cell(u, n, m, c, fx, fy, wx, wy, limit)
+            bad = bad | _step_cell(u, n, m, c, fx, fy, amp, z, limit)
         fx, fy = _cell_force(pairs, k, p, drive_n, zero, N - 1, 0, N - 1)
-        return bad | _step_cell(u, n, N - 1, c, fx, fy, wx, wy, limit)
+        return bad | _step_cell(u, n, N - 1, c, fx, fy, amp, z, limit)
     for m in range(1, N):
         fx, fy = _cell_force(pairs, k, p, drive_n, zero, m, m, m - 1)
-        bad = bad | _step_cell(u, n, m, c, fx, fy, wx, wy, limit)
+        bad = bad | _step_cell(u, n, m, c, fx, fy, amp, z, limit)
     fx, fy = _cell_force(pairs, k, p, drive_n, zero, 0, 0, N - 1)
-    return bad | _step_cell(u, n, 0, c, fx, fy, wx, wy, limit)
+    return bad | _step_cell(u, n, 0, c, fx, fy, amp, z, limit)

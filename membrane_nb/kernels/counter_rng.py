@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._jit import bits_float, float_bits, jit
+from ._jit import bits_float32, float32_bits, jit
 
 _GAMMA = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -29,13 +29,7 @@ _LOW32 = np.uint64(0xFFFFFFFF)
 _LOW30 = np.uint64(0x3FFFFFFF)
 _ZERO = np.uint64(0)
 _ONE = np.uint64(1)
-_TWO_M30 = 2.0**-30
-_I52 = np.int64(52)
-_I1023 = np.int64(1023)
-_MANTISSA = np.int64(0x000FFFFFFFFFFFFF)
-_EXP_ONE = np.int64(0x3FF0000000000000)
 _TWO_M53 = 2.0**-53
-_TWO_M32 = 2.0**-32
 
 
 @jit(inline="always")
@@ -58,88 +52,85 @@ def uniform(key, counter):
     return np.float64(hash64(key, counter) >> _S11) * _TWO_M53
 
 
-# Branch-free polynomial log and sin/cos for Box-Muller, so that the noise loop
-# vectorises (libm's log/sin/cos do not). Every operation is an IEEE float64
-# operation in a fixed order (no fastmath), so the bits are the same compiled or
-# as Python. Accuracy: a few 1e-16 relative (tests/test_rng.py compares with
-# NumPy's log, cos and sin).
-_LN2 = 0.6931471805599453
-_SQRT2 = 1.4142135623730951
-_PI_4 = 0.7853981633974483
-_RSQRT2 = 0.7071067811865476
+# float32 Box-Muller: log, sin and cos as branch-free float32 polynomials
+# (Cephes logf / sinf / cosf coefficients, about 1 ulp of float32 each). Every
+# constant is a float32 so that compiled code and NumPy scalars round alike.
+_F = np.float32
+_F1 = _F(1.0)
+_F2 = _F(2.0)
+_FH = _F(0.5)
+_FM2 = _F(-2.0)
+_F_SQRT2 = _F(1.4142135)
+_F_LN2 = _F(0.6931471805599453)
+_F_PI_2 = _F(1.5707963267948966)
+_F_RSQRT2 = _F(0.7071067811865476)
+_F_TWO_M30 = _F(2.0**-30)
+_F_TWO_M32 = _F(2.0**-32)
+_L = tuple(
+    _F(c)
+    for c in (
+        7.0376836292e-2,
+        -1.1514610310e-1,
+        1.1676998740e-1,
+        -1.2420140846e-1,
+        1.4249322787e-1,
+        -1.6668057665e-1,
+        2.0000714765e-1,
+        -2.4999993993e-1,
+        3.3333331174e-1,
+    )
+)
+_L0, _L1, _L2, _L3, _L4, _L5, _L6, _L7, _L8 = _L
+_S1, _S2, _S3 = _F(-1.9515295891e-4), _F(8.3321608736e-3), _F(-1.6666654611e-1)
+_C1, _C2, _C3 = _F(2.443315711809948e-5), _F(-1.388731625493765e-3), _F(4.166664568298827e-2)
+_I23 = np.int32(23)
+_I127 = np.int32(127)
+_MANT32 = np.int32(0x007FFFFF)
+_EXP_ONE32 = np.int32(0x3F800000)
 
 
 @jit(inline="always")
-def log_count(j):
-    """ln(j) for an integer-valued float64 1 <= j <= 2**32, branch-free.
+def log32(x):
+    """ln x for a normal positive float32, branch-free (about 1 ulp).
 
-    Splits j = 2^e x with x in [1, 2) from its IEEE bits (exact), folds x
-    into [1/sqrt(2), sqrt(2)), then ln x = 2 atanh(s), s = (x - 1)/(x + 1),
-    |s| < 0.172, by its odd series to s^21.
+    x = 2^e y from the IEEE bits, y folded into [1/sqrt(2), sqrt(2)), then
+    ln(1 + t), t = y - 1, by a degree-9 polynomial.
     """
-    bits = float_bits(j)
-    e = np.float64((bits >> _I52) - _I1023)
-    x = bits_float((bits & _MANTISSA) | _EXP_ONE)
-    if x > _SQRT2:
-        x = x * 0.5
-        e = e + 1.0
-    s = (x - 1.0) / (x + 1.0)
-    z = s * s
-    p = 1.0 / 21.0
-    p = p * z + 1.0 / 19.0
-    p = p * z + 1.0 / 17.0
-    p = p * z + 1.0 / 15.0
-    p = p * z + 1.0 / 13.0
-    p = p * z + 1.0 / 11.0
-    p = p * z + 1.0 / 9.0
-    p = p * z + 1.0 / 7.0
-    p = p * z + 1.0 / 5.0
-    p = p * z + 1.0 / 3.0
-    p = p * z + 1.0
-    return e * _LN2 + 2.0 * s * p
+    b = float32_bits(x)
+    e = (b >> _I23) - _I127
+    y = bits_float32(np.int32((b & _MANT32) | _EXP_ONE32))
+    if y > _F_SQRT2:
+        y = y * _FH
+        e = e + 1
+    t = y - _F1
+    z = t * t
+    p = _L0 * t + _L1
+    p = p * t + _L2
+    p = p * t + _L3
+    p = p * t + _L4
+    p = p * t + _L5
+    p = p * t + _L6
+    p = p * t + _L7
+    p = p * t + _L8
+    return _F(e) * _F_LN2 + (t + (p * t * z - _FH * z))
 
 
 @jit(inline="always")
-def sincos_quarter(psi):
-    """(sin psi, cos psi) for |psi| <= pi/4 by Taylor polynomials (to psi^17, psi^18)."""
+def cos_sin_turn32(k):
+    """(cos, sin) in float32 of the angle 2 pi k / 2**32 for an integer 0 <= k < 2**32, branch-free.
+
+    The top two bits pick the quadrant, the lower 30 bits the angle phi in
+    [0, pi/2) within it, evaluated as pi/4 + psi with |psi| <= pi/4.
+    """
+    swap = (k >> _S30) & _ONE
+    flip = k >> _S31
+    psi = (_F(k & _LOW30) * _F_TWO_M30 - _FH) * _F_PI_2
     z = psi * psi
-    s = -1.0 / 355687428096000.0  # -1/17!
-    s = s * z + 1.0 / 1307674368000.0
-    s = s * z - 1.0 / 6227020800.0
-    s = s * z + 1.0 / 39916800.0
-    s = s * z - 1.0 / 362880.0
-    s = s * z + 1.0 / 5040.0
-    s = s * z - 1.0 / 120.0
-    s = s * z + 1.0 / 6.0
-    s = psi - psi * z * s
-    c = 1.0 / 6402373705728000.0  # 1/18!
-    c = c * z - 1.0 / 20922789888000.0
-    c = c * z + 1.0 / 87178291200.0
-    c = c * z - 1.0 / 479001600.0
-    c = c * z + 1.0 / 3628800.0
-    c = c * z - 1.0 / 40320.0
-    c = c * z + 1.0 / 720.0
-    c = c * z - 1.0 / 24.0
-    c = c * z + 0.5
-    c = 1.0 - z * c
-    return s, c
-
-
-@jit(inline="always")
-def cos_sin_turn(k):
-    """(cos, sin) of the angle 2 pi k / 2**32 for an integer 0 <= k < 2**32, branch-free.
-
-    The top two bits pick the quadrant (bit 30: rotate by pi/2, bit 31: by
-    pi), the lower 30 bits the angle phi in [0, pi/2) within it, evaluated
-    around pi/4.
-    """
-    swap = (k >> _S30) & _ONE  # quadrants 1 and 3
-    flip = k >> _S31  # quadrants 2 and 3
-    f = np.float64(k & _LOW30) * _TWO_M30
-    s, c = sincos_quarter((f - 0.5) * _PI_4 * 2.0)
-    sp = (s + c) * _RSQRT2  # sin(phi), phi = pi/4 + psi
-    cp = (c - s) * _RSQRT2  # cos(phi)
-    sign = 1.0 - 2.0 * np.float64(flip)
+    s = ((_S1 * z + _S2) * z + _S3) * z * psi + psi
+    c = ((_C1 * z + _C2) * z + _C3) * z * z - _FH * z + _F1
+    sp = (s + c) * _F_RSQRT2  # sin(phi)
+    cp = (c - s) * _F_RSQRT2  # cos(phi)
+    sign = _F1 - _F2 * _F(flip)
     cs = cp
     sn = sp
     if swap != _ZERO:
@@ -149,19 +140,34 @@ def cos_sin_turn(k):
 
 
 @jit(inline="always")
-def normal_pair(key, counter):
-    """Two independent standard normals from one 64-bit hash (Box-Muller).
+def normal_from_bits(hi, lo):
+    """Two standard normals (float32) by Box-Muller from two 32-bit integers (any integer type).
 
-    The radius uses the upper 32 bits as u1 = (k + 1) 2^-32 in (0, 1], the
-    angle the lower 32 bits, so ``|z| <= sqrt(64 ln 2) = 6.66``: the tails are
-    cut at 6.66 standard deviations (probability 2.5e-10 per pair of a
-    Gaussian). log, cos and sin are the branch-free polynomials above.
+    u1 = (hi + 1) 2^-32 in (0, 1] sets the radius, lo the angle 2 pi lo / 2^32.
+    All arithmetic is 32-bit, so a loop over this function vectorises with
+    twice as many lanes as one that also hashes (64-bit lanes).
+    """
+    u1 = _F(np.uint64(hi) + _ONE) * _F_TWO_M32
+    r = np.sqrt(_FM2 * log32(u1))
+    c, s = cos_sin_turn32(np.uint64(lo))
+    return r * c, r * s
+
+
+@jit(inline="always")
+def normal_pair(key, counter):
+    """Two independent standard normals (float32 values) from one 64-bit hash (Box-Muller).
+
+    The radius uses the upper 32 bits of ``hash64(key, counter)``, the angle
+    the lower 32 bits (:func:`normal_from_bits`), so ``|z| <= sqrt(64 ln 2) =
+    6.66``: the tails are cut at 6.66 standard deviations (probability 2.5e-10
+    per pair of a Gaussian). The transform is float32 (relative error about
+    1e-7 per deviate, far below any statistical resolution) and the same for
+    float32 and float64 runs, so both see the same noise. Kernels split the
+    hash and the transform into two loops (``kernels.step.row_noise``); the
+    bits are the same.
     """
     bits = hash64(key, counter)
-    j = np.float64((bits >> _S32) + _ONE)
-    r = np.sqrt(-2.0 * (log_count(j) - 32.0 * _LN2))
-    c, s = cos_sin_turn(bits & _LOW32)
-    return r * c, r * s
+    return normal_from_bits(bits >> _S32, bits & _LOW32)
 
 
 @jit
