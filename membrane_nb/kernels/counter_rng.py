@@ -47,6 +47,13 @@ def hash64(key, counter):
 
 
 @jit(inline="always")
+def hash_halves(key, counter):
+    """``hash64(key, counter)`` as two uint32: (upper 32 bits, lower 32 bits)."""
+    bits = hash64(key, counter)
+    return np.uint32(bits >> _S32), np.uint32(bits & _LOW32)
+
+
+@jit(inline="always")
 def uniform(key, counter):
     """A float64 uniform on [0, 1) with 53 random bits."""
     return np.float64(hash64(key, counter) >> _S11) * _TWO_M53
@@ -166,8 +173,8 @@ def normal_pair(key, counter):
     hash and the transform into two loops (``kernels.step.row_noise``); the
     bits are the same.
     """
-    bits = hash64(key, counter)
-    return normal_from_bits(bits >> _S32, bits & _LOW32)
+    hi, lo = hash_halves(key, counter)
+    return normal_from_bits(hi, lo)
 
 
 @jit

@@ -17,7 +17,7 @@ import numpy as np
 
 from ._jit import jit, pick, pjit, prange
 from .bonds import pair_forces, row_force, row_step
-from .counter_rng import _LOW32, _S32, hash64, normal_from_bits
+from .counter_rng import hash_halves, normal_from_bits
 
 
 @jit(inline="always")
@@ -27,14 +27,14 @@ def row_noise(key, step, n, N, bits, z):
     Equal to ``normal_pair(key, counter)`` with counter = (step N + n) N + m,
     in two loops: the 64-bit hashes into ``bits`` (2, N) uint32, then the
     float32 Box-Muller transform into ``z`` (2, N) float32. Split this way the
-    transform vectorises over 32-bit lanes (measured 2.4x faster than one
-    fused loop).
+    transform vectorises over 32-bit lanes (``benchmarks/micro.py``: 5.4
+    against 8.0 ns per pair for one loop over ``normal_pair``).
     """
     base = np.uint64(step) * np.uint64(N * N) + np.uint64(n * N)
     for m in range(N):
-        hb = hash64(key, base + np.uint64(m))
-        bits[0, m] = np.uint32(hb >> _S32)
-        bits[1, m] = np.uint32(hb & _LOW32)
+        hi, lo = hash_halves(key, base + np.uint64(m))
+        bits[0, m] = hi
+        bits[1, m] = lo
     for m in range(N):
         z0, z1 = normal_from_bits(bits[0, m], bits[1, m])
         z[0, m] = z0
