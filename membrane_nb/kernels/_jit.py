@@ -114,26 +114,24 @@ def bits_float32(i):
     return np.int32(i).view(np.float32)
 
 
-@intrinsic
-def _bitcast_f32_i32(typingctx, x):
-    if x != numba.types.float32:
-        return None
+def _bitcast(src, dst):
+    """An intrinsic that reinterprets the bits of a ``src`` scalar as a ``dst`` scalar (same width)."""
 
-    def codegen(context, builder, signature, args):
-        return builder.bitcast(args[0], context.get_value_type(numba.types.int32))
+    @intrinsic
+    def bitcast(typingctx, x):
+        if x != src:
+            return None
 
-    return numba.types.int32(x), codegen
+        def codegen(context, builder, signature, args):
+            return builder.bitcast(args[0], context.get_value_type(dst))
+
+        return dst(x), codegen
+
+    return bitcast
 
 
-@intrinsic
-def _bitcast_i32_f32(typingctx, i):
-    if i != numba.types.int32:
-        return None
-
-    def codegen(context, builder, signature, args):
-        return builder.bitcast(args[0], context.get_value_type(numba.types.float32))
-
-    return numba.types.float32(i), codegen
+_bitcast_f32_i32 = _bitcast(numba.types.float32, numba.types.int32)
+_bitcast_i32_f32 = _bitcast(numba.types.int32, numba.types.float32)
 
 
 @overload(float32_bits, inline="always")
