@@ -130,8 +130,14 @@ class RunParams:
         for key in ("seed", "first_realization"):
             v = getattr(self, key)
             _require(isinstance(v, int) and 0 <= v < 2**63, f"run.{key}", f"must be a non-negative integer, got {v!r}")
+        steps = self.t_end / self.dt
         _require(
-            abs(self.t_end / self.dt - round(self.t_end / self.dt)) < 1e-6,
+            steps < 2**53,
+            "run.t_end",
+            f"must be fewer than 2**53 steps of dt = {self.dt:g}, got t_end / dt = {steps:g}",
+        )
+        _require(
+            abs(steps - round(steps)) < 1e-6,
             "run.t_end",
             f"must be a whole number of steps of dt = {self.dt:g}, got {self.t_end:g}",
         )

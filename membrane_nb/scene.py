@@ -160,6 +160,9 @@ def _check(raw: Any, schema: Mapping[str, Any], prefix: str) -> dict:
 def _every(key: str, every: float, t_end: float, dt: float) -> tuple[float, ...]:
     if not every > 0:
         raise SceneError(f"{key}: must be a number > 0, got {every!r}")
+    if every < dt:
+        # times are rounded to whole steps: a shorter interval would only repeat them
+        raise SceneError(f"{key}: must be at least run.dt = {dt:g}, got {every!r}")
     n = int(math.floor(t_end / every + 1e-9))
     return tuple(round(k * every / dt) * dt for k in range(n + 1))
 

@@ -52,6 +52,9 @@ def test_yaml_1_1_exponent_strings_are_numbers(tmp_path):
         ({"observe.row_velocity.times": [0.123]}, "not a whole number of steps"),
         ({"run.seed": -3}, "run.seed"),
         ({"model.sigma": "lots"}, "model.sigma: expected a number"),
+        # found by the property tests: these used to raise OverflowError / exhaust memory
+        ({"run.t_end": 1e308}, "run.t_end: must be fewer than 2**53 steps of dt = 0.1"),
+        ({"observe.order_parameter.every": 1e-300}, "observe.order_parameter.every: must be at least run.dt = 0.1"),
     ],
 )
 def test_bad_input_names_the_key(overrides, fragment):
