@@ -73,7 +73,7 @@ def main(argv=None) -> int:
     out = Path(args.out)
     if args.tables_only:
         saved = json.loads((out / "throughput.json").read_text())
-        results, m = saved["suites"], machine()  # the same machine; names the threading layer
+        results, m = saved["suites"], machine()  # the same machine
     else:
         results = {}
         for name, cases in suites(numba.config.NUMBA_NUM_THREADS).items():
@@ -89,8 +89,8 @@ def main(argv=None) -> int:
     )
     plot(results["lattice size"], out / "throughput_vs_N.png")
     lines = [
-        f"Machine: {m['cpu']}, {m['threads']} threads; numba {m['numba']}, threading layer "
-        f"{m['threading_layer']}; numpy {m['numpy']}; Python {m['python']}.",
+        f"Machine: {m['cpu']}, {m['threads']} threads ({m['parallelism']}); numba {m['numba']}; "
+        f"numpy {m['numpy']}; Python {m['python']}.",
         "",
     ]
     for name, rows in results.items():

@@ -107,12 +107,11 @@ def numpy_rate(N: int = 128, precision: str = "float64", seconds: float = 0.5) -
 
 
 def machine() -> dict:
-    """The conditions a throughput number needs: CPU, threads, numba version and threading layer."""
-    Ensemble(bench_scene(N=4, R=2)).spring_forces()  # starts the threading layer, so that it can be named
-    try:
-        layer = numba.threading_layer()
-    except ValueError:
-        layer = "not initialised"
+    """The conditions a throughput number needs: CPU, threads, numba and numpy versions.
+
+    Threads are ``membrane_nb.threads``' pool over serial ``nogil`` kernels (numba's threading
+    layer is not used), as many as ``numba.get_num_threads()``.
+    """
     cpu = platform.processor() or platform.machine()
     try:
         with open("/proc/cpuinfo") as fh:
@@ -126,7 +125,7 @@ def machine() -> dict:
         "cpu": cpu,
         "threads": numba.config.NUMBA_NUM_THREADS,
         "numba": numba.__version__,
-        "threading_layer": layer,
+        "parallelism": "thread pool over nogil kernels",
         "numpy": np.__version__,
         "python": platform.python_version(),
     }

@@ -83,7 +83,7 @@ def _bench(args) -> int:
 
     rows = quick_suite()
     m = machine()
-    print(f"# {m['cpu']}, {m['threads']} threads; numba {m['numba']} ({m['threading_layer']}); numpy {m['numpy']}")
+    print(f"# {m['cpu']}, {m['threads']} threads; numba {m['numba']} ({m['parallelism']}); numpy {m['numpy']}")
     print("# N = 128, random kappa in [0.25, 0.75], dt = 0.05, one realization per thread; bond-updates/s")
     print(table(rows))
     if args.json:

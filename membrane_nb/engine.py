@@ -22,6 +22,7 @@ from .lattice import Lattice
 from .model import Disorder, draw_disorder, drive_profile, noise_amplitude, runaway_limit
 from .params import Scene
 from .rng import Stream, stream_keys
+from .threads import over_realizations
 
 # Work per kernel call, in bond updates: keeps Ctrl-C and progress responsive
 # (about 0.1 s per call) without measurable call overhead.
@@ -151,7 +152,9 @@ class Ensemble:
         dt_c0, h, tiny, limit = self._scalars
         t0 = time.perf_counter()
         with kernel_errstate():
-            kernel(
+            over_realizations(
+                kernel,
+                len(self.realizations),
                 self.u,
                 self.kappa,
                 self.rest,
@@ -214,7 +217,9 @@ class Ensemble:
 
         out = np.empty_like(self.u)
         with kernel_errstate():
-            spring_forces(self.u, self.kappa, self.rest, self._scalars[1], self._scalars[2], out)
+            over_realizations(
+                spring_forces, len(self.realizations), self.u, self.kappa, self.rest, *self._scalars[1:3], out
+            )
         return out
 
     def drift_velocity(self, f_spring: np.ndarray | None = None) -> np.ndarray:

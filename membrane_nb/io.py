@@ -38,18 +38,14 @@ def provenance() -> dict[str, str]:
 
     from . import __version__
 
-    try:
-        layer = numba.threading_layer()
-    except ValueError:  # no parallel kernel has run yet
-        layer = "not initialised"
     return {
         "membrane_nb_version": __version__,
         "numba_version": numba.__version__,
         "numpy_version": np.__version__,
         "xarray_version": xr.__version__,
         "python_version": platform.python_version(),
-        "numba_threading_layer": layer,
         "numba_num_threads": str(numba.get_num_threads()),
+        "parallelism": "thread pool over nogil kernels, numba_num_threads threads",
         "jit": "disabled" if numba.config.DISABLE_JIT else "enabled",
     }
 

@@ -7,15 +7,17 @@ is written the bond pairs (n - 1, n) and (n, n + 1) have both been evaluated
 from the old values, so a one-row lag makes the in-place update exact. Only
 row-sized scratch (and, for Heun, two per-thread lattices) is allocated.
 
-The parallel loop runs over realizations; each thread owns its scratch, so
-there are no atomics and the result does not depend on the thread count.
+The drivers are serial ``nogil`` kernels over a block of realizations r0 .. r1 - 1;
+``membrane_nb.threads`` runs blocks on several threads. Each block owns its
+scratch, so there are no atomics and the result does not depend on the
+thread count.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ._jit import jit, pick, pjit, prange
+from ._jit import jit, pick
 from .bonds import pair_forces, row_force, row_step
 from .counter_rng import hash_halves, normal_from_bits
 
@@ -60,199 +62,147 @@ def _zero_plane(pairs, c, zero):
 
 
 @jit
-def euler_one(u, kap, rest, drive, amp, n_noise, n_mobile, key, step, dt_c0, h, tiny, limit, pairs, bits, z):
-    """One Euler-Maruyama step of one realization, in place.
-
-    u_n <- u_n + dt/c0 (F_spring + F_ave)_n + sqrt(2 sigma A_n dt)/c0 Z_n.
-
-    Parameters
-    ----------
-    u : (2, N, N) array [length]
-    kap, rest : (N - 1, 2, N) array or scalar
-    drive : (N,) array [force]; mean active force along x per row
-    amp : (N,) array of u's dtype [length]; noise displacement per step per row
-    n_noise : int; rows 0 .. n_noise - 1 receive noise
-    n_mobile : int; rows 0 .. n_mobile - 1 move (N, or N - 1 for a fixed far edge)
-    key : uint64; noise stream key of this realization
-    step : int; global step index (the noise counter)
-    dt_c0, h, tiny, limit : scalar
-    pairs : (2, 4, N) array; scratch for the bond forces of two row pairs
-    bits, z : (2, N) uint32 and float32 arrays; scratch for one row of noise
-
-    Returns
-    -------
-    bad : bool
-        True when a new value is non-finite or exceeds ``limit``.
-    """
-    N = u.shape[1]
-    zero = dt_c0 - dt_c0
-    _zero_plane(pairs, 1, zero)  # "pair -1" above row 0
-    bad = False
-    for n in range(N):
-        _pair_or_zero(u, kap, rest, n, h, tiny, pairs)
-        if n < n_mobile:
-            if n < n_noise:
-                row_noise(key, step, n, N, bits, z)
-                bad = bad | row_step(n, N, pairs, drive[n], dt_c0, amp[n], z, u, limit)
-            else:
-                bad = bad | row_step(n, N, pairs, drive[n], dt_c0, zero, zero, u, limit)
-    return bad
-
-
-@jit
-def heun_one(
-    u, kap, rest, drive, amp, n_noise, n_mobile, key, step, dt_c0, half, h, tiny, limit, pairs, ustar, f, w, bits, z
+def advance_euler(
+    u, kappa, rest, drive, amp, n_noise, n_mobile, keys, step0, nsteps, dt_c0, h, tiny, limit, status, r0, r1
 ):
-    """One stochastic Heun step (predictor-corrector, additive noise), in place.
+    """Advance realizations r0 .. r1 - 1 by ``nsteps`` Euler-Maruyama steps, in place.
 
-    u* = u + dt/c0 F(u) + W;  u <- u + dt/(2 c0) (F(u) + F(u*)) + W,
-    with the same noise increment W in both stages.
+    u_n <- u_n + dt/c0 (F_spring + F_ave)_n + sqrt(2 sigma A_n dt)/c0 Z_n, row by row.
 
-    Parameters are those of :func:`euler_one`, plus ``half = dt_c0 / 2``,
-    scratch ``ustar`` (2, N, N), ``f`` (4, N, N) (forces at u and at u*) and
-    ``w`` (2, N, N), whose rows at and beyond ``n_noise`` must be zero, and
-    ``bits``, ``z`` as for :func:`euler_one`.
-    """
-    N = u.shape[1]
-    _zero_plane(pairs, 1, h - h)
-    for n in range(N):
-        _pair_or_zero(u, kap, rest, n, h, tiny, pairs)
-        row_force(n, N, pairs, drive[n], f, 0)
-        if n < n_noise:
-            row_noise(key, step, n, N, bits, z)
-            an = amp[n]
-            for m in range(N):
-                w[0, n, m] = an * z[0, m]
-                w[1, n, m] = an * z[1, m]
-        if n < n_mobile:
-            for m in range(N):
-                ustar[0, n, m] = u[0, n, m] + dt_c0 * f[0, n, m] + w[0, n, m]
-                ustar[1, n, m] = u[1, n, m] + dt_c0 * f[1, n, m] + w[1, n, m]
-        else:
-            for m in range(N):
-                ustar[0, n, m] = u[0, n, m]
-                ustar[1, n, m] = u[1, n, m]
-    _zero_plane(pairs, 1, h - h)
-    bad = False
-    for n in range(N):
-        _pair_or_zero(ustar, kap, rest, n, h, tiny, pairs)
-        row_force(n, N, pairs, drive[n], f, 2)
-        if n < n_mobile:
-            for m in range(N):
-                x = u[0, n, m] + half * (f[0, n, m] + f[2, n, m]) + w[0, n, m]
-                y = u[1, n, m] + half * (f[1, n, m] + f[3, n, m]) + w[1, n, m]
-                u[0, n, m] = x
-                u[1, n, m] = y
-                bad = bad | (not (abs(x) < limit)) | (not (abs(y) < limit))
-    return bad
-
-
-@pjit
-def advance_euler(u, kappa, rest, drive, amp, n_noise, n_mobile, keys, step0, nsteps, dt_c0, h, tiny, limit, status):
-    """Advance every realization by ``nsteps`` Euler-Maruyama steps, in place.
+    A serial ``nogil`` kernel: ``membrane_nb.threads.over_realizations`` runs disjoint blocks
+    (r0, r1) on several threads. The step is written out here rather than called as a function
+    of its own, which would be compiled twice (as itself and inside this driver).
 
     Parameters
     ----------
     u : (R, 2, N, N) array [length]
         Displacements from the perfect lattice; float32 or float64.
     kappa, rest : (R, N - 1, 2, N) array or scalar
-        Per-bond stiffness and rest length, or one value for all bonds.
+        Per-bond stiffness [force/length] and rest length [length], or one value for all bonds.
     drive : (N,) array [force]
+        Mean active force along x per row.
     amp : (N,) array of u's dtype [length]
-    n_noise, n_mobile : int
+        Noise displacement per step per row, sqrt(2 sigma A_n dt) / c0.
+    n_noise : int
+        Rows 0 .. n_noise - 1 receive noise.
+    n_mobile : int
+        Rows 0 .. n_mobile - 1 move (N, or N - 1 for a fixed far edge).
     keys : (R,) uint64
         Noise stream key per realization.
     step0 : int
-        Global index of the first step (so that a restart continues the
+        Global index of the first step, the noise counter (so that a restart continues the
         noise stream exactly).
     nsteps : int
     dt_c0, h, tiny, limit : scalar of u's dtype
+        dt / c0 [length/force], a0 / sqrt(2) [length], floor of a squared bond length
+        [length^2], largest allowed |displacement| [length].
     status : (R,) int64, in/out
         Set to the global step index at which a realization first produced a
         non-finite or runaway value; that realization then stops. Must be -1
         on entry for realizations to advance.
+    r0, r1 : int
+        The block of realizations to advance.
     """
     N = u.shape[2]
-    for r in prange(u.shape[0]):
+    pairs = np.empty((2, 4, N), u.dtype)  # bond forces of two row pairs
+    bits = np.empty((2, N), np.uint32)  # one row of noise: hashes, then normals
+    z = np.empty((2, N), np.float32)
+    zero = dt_c0 - dt_c0
+    for r in range(r0, r1):
         if status[r] >= 0:
             continue
-        pairs = np.empty((2, 4, N), u.dtype)
-        bits = np.empty((2, N), np.uint32)
-        z = np.empty((2, N), np.float32)
+        ur = u[r]
         kap_r = pick(kappa, r)
         rest_r = pick(rest, r)
+        key = keys[r]
         for s in range(nsteps):
-            if euler_one(
-                u[r],
-                kap_r,
-                rest_r,
-                drive,
-                amp,
-                n_noise,
-                n_mobile,
-                keys[r],
-                step0 + s,
-                dt_c0,
-                h,
-                tiny,
-                limit,
-                pairs,
-                bits,
-                z,
-            ):
-                status[r] = step0 + s
+            step = step0 + s
+            _zero_plane(pairs, 1, zero)  # "pair -1" above row 0
+            bad = False
+            for n in range(N):
+                _pair_or_zero(ur, kap_r, rest_r, n, h, tiny, pairs)
+                if n < n_mobile:
+                    if n < n_noise:
+                        row_noise(key, step, n, N, bits, z)
+                        bad = bad | row_step(n, N, pairs, drive[n], dt_c0, amp[n], z, ur, limit)
+                    else:
+                        bad = bad | row_step(n, N, pairs, drive[n], dt_c0, zero, zero, ur, limit)
+            if bad:
+                status[r] = step
                 break
 
 
-@pjit
-def advance_heun(u, kappa, rest, drive, amp, n_noise, n_mobile, keys, step0, nsteps, dt_c0, h, tiny, limit, status):
-    """Advance every realization by ``nsteps`` stochastic Heun steps, in place.
+@jit
+def advance_heun(
+    u, kappa, rest, drive, amp, n_noise, n_mobile, keys, step0, nsteps, dt_c0, h, tiny, limit, status, r0, r1
+):
+    """Advance realizations r0 .. r1 - 1 by ``nsteps`` stochastic Heun steps, in place.
 
-    Same parameters as :func:`advance_euler`.
+    Predictor-corrector with additive noise and the same increment W in both stages:
+    u* = u + dt/c0 F(u) + W;  u <- u + dt/(2 c0) (F(u) + F(u*)) + W.
+
+    Same parameters as :func:`advance_euler`. Scratch per block: the predictor ``ustar``
+    (2, N, N), the forces at u and at u* ``f`` (4, N, N) and the noise increments ``w``
+    (2, N, N), whose rows at and beyond ``n_noise`` stay zero.
     """
     N = u.shape[2]
     half = dt_c0 / (dt_c0 + dt_c0) * dt_c0  # dt_c0 / 2 in u's dtype, exact
-    for r in prange(u.shape[0]):
+    zero = dt_c0 - dt_c0
+    pairs = np.empty((2, 4, N), u.dtype)
+    ustar = np.empty((2, N, N), u.dtype)
+    f = np.empty((4, N, N), u.dtype)
+    w = np.zeros((2, N, N), u.dtype)
+    bits = np.empty((2, N), np.uint32)
+    z = np.empty((2, N), np.float32)
+    for r in range(r0, r1):
         if status[r] >= 0:
             continue
-        pairs = np.empty((2, 4, N), u.dtype)
+        ur = u[r]
         kap_r = pick(kappa, r)
         rest_r = pick(rest, r)
-        ustar = np.empty((2, N, N), u.dtype)
-        f = np.empty((4, N, N), u.dtype)
-        w = np.zeros((2, N, N), u.dtype)
-        bits = np.empty((2, N), np.uint32)
-        z = np.empty((2, N), np.float32)
+        key = keys[r]
         for s in range(nsteps):
-            if heun_one(
-                u[r],
-                kap_r,
-                rest_r,
-                drive,
-                amp,
-                n_noise,
-                n_mobile,
-                keys[r],
-                step0 + s,
-                dt_c0,
-                half,
-                h,
-                tiny,
-                limit,
-                pairs,
-                ustar,
-                f,
-                w,
-                bits,
-                z,
-            ):
-                status[r] = step0 + s
+            step = step0 + s
+            # predictor: forces at u into f[0:2], u* = u + dt/c0 F(u) + W
+            _zero_plane(pairs, 1, zero)
+            for n in range(N):
+                _pair_or_zero(ur, kap_r, rest_r, n, h, tiny, pairs)
+                row_force(n, N, pairs, drive[n], f, 0)
+                if n < n_noise:
+                    row_noise(key, step, n, N, bits, z)
+                    an = amp[n]
+                    for m in range(N):
+                        w[0, n, m] = an * z[0, m]
+                        w[1, n, m] = an * z[1, m]
+                if n < n_mobile:
+                    for m in range(N):
+                        ustar[0, n, m] = ur[0, n, m] + dt_c0 * f[0, n, m] + w[0, n, m]
+                        ustar[1, n, m] = ur[1, n, m] + dt_c0 * f[1, n, m] + w[1, n, m]
+                else:
+                    for m in range(N):
+                        ustar[0, n, m] = ur[0, n, m]
+                        ustar[1, n, m] = ur[1, n, m]
+            # corrector: forces at u* into f[2:4], u <- u + dt/(2 c0) (F(u) + F(u*)) + W
+            _zero_plane(pairs, 1, zero)
+            bad = False
+            for n in range(N):
+                _pair_or_zero(ustar, kap_r, rest_r, n, h, tiny, pairs)
+                row_force(n, N, pairs, drive[n], f, 2)
+                if n < n_mobile:
+                    for m in range(N):
+                        x = ur[0, n, m] + half * (f[0, n, m] + f[2, n, m]) + w[0, n, m]
+                        y = ur[1, n, m] + half * (f[1, n, m] + f[3, n, m]) + w[1, n, m]
+                        ur[0, n, m] = x
+                        ur[1, n, m] = y
+                        bad = bad | (not (abs(x) < limit)) | (not (abs(y) < limit))
+            if bad:
+                status[r] = step
                 break
 
 
-@pjit
-def spring_forces(u, kappa, rest, h, tiny, out):
-    """Net spring force on every cell, every realization.
+@jit
+def spring_forces(u, kappa, rest, h, tiny, out, r0, r1):
+    """Net spring force on every cell of realizations r0 .. r1 - 1.
 
     Parameters
     ----------
@@ -260,16 +210,18 @@ def spring_forces(u, kappa, rest, h, tiny, out):
     kappa, rest : (R, N - 1, 2, N) array or scalar
     h, tiny : scalar
     out : (R, 2, N, N) array, output [force]
+    r0, r1 : int
+        The block of realizations (see :func:`advance_euler`).
     """
-    for r in prange(u.shape[0]):
-        _spring_forces_r(u[r], pick(kappa, r), pick(rest, r), h, tiny, out[r])
-
-
-@jit
-def _spring_forces_r(u, kap, rest, h, tiny, out):
-    N = u.shape[1]
-    pairs = np.zeros((2, 4, N), u.dtype)
+    N = u.shape[2]
+    pairs = np.empty((2, 4, N), u.dtype)
     zero = h - h
-    for n in range(N):
-        _pair_or_zero(u, kap, rest, n, h, tiny, pairs)
-        row_force(n, N, pairs, zero, out, 0)
+    for r in range(r0, r1):
+        ur = u[r]
+        kap_r = pick(kappa, r)
+        rest_r = pick(rest, r)
+        outr = out[r]
+        _zero_plane(pairs, 1, zero)
+        for n in range(N):
+            _pair_or_zero(ur, kap_r, rest_r, n, h, tiny, pairs)
+            row_force(n, N, pairs, zero, outr, 0)
