@@ -2,11 +2,16 @@
 
     .venv/bin/python benchmarks/compile_breakdown.py
 
-Runs the first ``advance`` of a small LDM scene in a fresh process with an empty numba cache
-and prints, for ``advance_euler`` (the parallel driver) and ``euler_one`` (one step of one
-realization, compiled as its callee), the seconds numba spent holding its compiler lock
-(everything) and its LLVM lock (code generation and optimisation). The rest is numba's own
-front end: type inference and the ``inline="always"`` inlining of the helpers.
+Runs the first ``advance`` of a small LDM scene in a fresh process with an empty numba cache and
+prints:
+
+- the seconds of the import, of building the ensemble (the disorder kernels) and of the first
+  advance;
+- for ``advance_euler``, the seconds numba spent holding its compiler lock (everything, callees
+  included) and its LLVM lock (code generation and optimisation); the rest is numba's front end
+  (type inference, the ``inline="always"`` inlining of the row-level helpers, lowering);
+- every compile unit of the first advance (one per function and signature, numba's
+  ``numba:compile`` events) with its inclusive seconds.
 """
 
 from __future__ import annotations
@@ -20,16 +25,31 @@ import tempfile
 _CODE = """
 import json, time
 t0 = time.perf_counter()
+from numba.core import event
+
+units, starts = [], {}
+
+class Listener(event.Listener):
+    def on_start(self, ev):
+        starts[id(ev.data["dispatcher"]), str(ev.data["args"])] = time.perf_counter()
+
+    def on_end(self, ev):
+        key = id(ev.data["dispatcher"]), str(ev.data["args"])
+        name = ev.data["dispatcher"].py_func.__qualname__.split(".<locals>")[0]
+        units.append((name, time.perf_counter() - starts.pop(key)))
+
+event.register("numba:compile", Listener())
 import membrane_nb.bench as b
 from membrane_nb.kernels import step
 t1 = time.perf_counter()
 e = b.Ensemble(b.bench_scene(N=16))
 t2 = time.perf_counter()
+n_before = len(units)
 e.advance(1)
 t3 = time.perf_counter()
-names = ("advance_euler", "euler_one")
-timers = {n: list(getattr(step, n).get_metadata().values())[0]["timers"] for n in names}
-print(json.dumps({"import": t1 - t0, "ensemble": t2 - t1, "first_advance": t3 - t2, "timers": timers}))
+timers = list(step.advance_euler.get_metadata().values())[0]["timers"]
+print(json.dumps({"import": t1 - t0, "ensemble": t2 - t1, "first_advance": t3 - t2,
+                  "timers": timers, "units": units[n_before:]}))
 """
 
 
@@ -39,17 +59,18 @@ def main() -> None:
         out = subprocess.run([sys.executable, "-c", _CODE], capture_output=True, text=True, env=env, check=True)
     r = json.loads(out.stdout.strip().splitlines()[-1])
     t = r["timers"]
-    one, drv = t["euler_one"], t["advance_euler"]
     print(
         f"import {r['import']:.2f} s, building the ensemble {r['ensemble']:.2f} s, "
         f"first advance {r['first_advance']:.2f} s"
     )
     print(
-        f"euler_one: {one['compiler_lock']:.2f} s, of which LLVM {one['llvm_lock']:.2f} s "
-        f"and numba's front end {one['compiler_lock'] - one['llvm_lock']:.2f} s"
+        f"advance_euler (callees included): {t['compiler_lock']:.2f} s, of which LLVM {t['llvm_lock']:.2f} s "
+        f"and numba's front end {t['compiler_lock'] - t['llvm_lock']:.2f} s"
     )
-    own, own_llvm = drv["compiler_lock"] - one["compiler_lock"], drv["llvm_lock"] - one["llvm_lock"]
-    print(f"advance_euler beyond euler_one: {own:.2f} s, of which LLVM {own_llvm:.2f} s")
+    units = r["units"]
+    print(f"{len(units)} compile units in the first advance (inclusive seconds; callees nest inside callers):")
+    for name, sec in sorted(units, key=lambda u: -u[1]):
+        print(f"  {sec:5.2f}  {name}")
 
 
 if __name__ == "__main__":

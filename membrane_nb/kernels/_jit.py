@@ -5,6 +5,15 @@ inf/NaN instead of a Python exception check, which lets loops vectorise) and
 without ``fastmath``: results must be bitwise identical with the JIT on or off
 and on any number of threads, and fastmath would reorder floating point
 operations. ``cache=True`` keeps compiled code on disk between processes.
+``nogil=True`` lets ``membrane_nb.threads`` run kernels on several threads.
+
+Inlining: the per-element helpers (the force law, the hash, the Box-Muller
+transform, ``pick3``, ``scaled``) are ordinary compiled functions, which LLVM
+inlines into the loops that call them; only the row-level helpers that hold
+those loops use ``inline="always"``. Inlining at numba's level copies and
+re-types the callee at every call site, and doing it for the small helpers
+too cost about a second of cold compilation per kernel with no measurable
+speed-up (docs/performance.md, "Compilation").
 """
 
 from __future__ import annotations
@@ -26,12 +35,14 @@ def jit(func=None, **extra):
     return numba.njit(**opts)(func)
 
 
-def pjit(func):
-    """`numba.njit` with the project's flags and ``parallel=True``."""
-    return numba.njit(parallel=True, **FLAGS)(func)
+def helper(func):
+    """`jit` for a function that only other kernels call: no Python entry point is compiled.
 
-
-prange = numba.prange
+    Skipping the CPython and C wrappers saves about 0.05 s of code generation per function and
+    signature on a cold start; calling such a function from Python raises. With the JIT
+    disabled it is the plain Python function, like every kernel.
+    """
+    return jit(func, no_cpython_wrapper=True, no_cfunc_wrapper=True)
 
 
 def jit_disabled() -> bool:
@@ -63,7 +74,7 @@ def pick(x, i):
     return x
 
 
-@overload(pick, inline="always")
+@overload(pick)
 def _pick_overload(x, i):
     if isinstance(x, numba.types.Array):
         return lambda x, i: x[i]
@@ -83,7 +94,7 @@ def pick3(x, i, j, k):
     return x
 
 
-@overload(pick3, inline="always")
+@overload(pick3)
 def _pick3_overload(x, i, j, k):
     if isinstance(x, numba.types.Array):
         return lambda x, i, j, k: x[i, j, k]
@@ -97,7 +108,7 @@ def scaled(amp, z, i, m):
     return z
 
 
-@overload(scaled, inline="always")
+@overload(scaled)
 def _scaled_overload(amp, z, i, m):
     if isinstance(z, numba.types.Array):
         return lambda amp, z, i, m: amp * z[i, m]

@@ -13,10 +13,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._jit import jit, pick3, scaled
+from ._jit import helper, jit, pick3, scaled
 
 
-@jit(inline="always")
+@helper
 def spring(k, l0, dx, dy, tiny):
     """Force on the first end of a harmonic bond with extension vector (dx, dy).
 
@@ -126,7 +126,7 @@ def pair_forces(u, kap, rest, n, h, tiny, pairs, c):
         pairs[c, 3, N - 1] = fy
 
 
-@jit(inline="always")
+@helper
 def _cell_force(pairs, k, p, drive_n, zero, m, ma, mb):
     """Total force (x, y) on cell m of a row whose own pair is ``pairs[k]``.
 
@@ -160,18 +160,19 @@ def row_force(n, N, pairs, drive_n, out, c_out):
     k = n % 2
     p = 1 - k
     zero = drive_n - drive_n
+    m0 = np.int64(0)  # column 0 as a typed int: a literal 0 would compile the helper a second time
     if k == 1:
         for m in range(N - 1):
             out[c_out, n, m], out[c_out + 1, n, m] = _cell_force(pairs, k, p, drive_n, zero, m, m + 1, m)
         m = N - 1
-        out[c_out, n, m], out[c_out + 1, n, m] = _cell_force(pairs, k, p, drive_n, zero, m, 0, m)
+        out[c_out, n, m], out[c_out + 1, n, m] = _cell_force(pairs, k, p, drive_n, zero, m, m0, m)
     else:
         for m in range(1, N):
             out[c_out, n, m], out[c_out + 1, n, m] = _cell_force(pairs, k, p, drive_n, zero, m, m, m - 1)
-        out[c_out, n, 0], out[c_out + 1, n, 0] = _cell_force(pairs, k, p, drive_n, zero, 0, 0, N - 1)
+        out[c_out, n, m0], out[c_out + 1, n, m0] = _cell_force(pairs, k, p, drive_n, zero, m0, m0, N - 1)
 
 
-@jit(inline="always")
+@helper
 def _step_cell(u, n, m, c, fx, fy, amp, z, limit):
     """u[:, n, m] += c * (fx, fy) + amp z[:, m]; True when a new value is non-finite or beyond ``limit``."""
     x = u[0, n, m] + c * fx + scaled(amp, z, 0, m)
@@ -193,15 +194,16 @@ def row_step(n, N, pairs, drive_n, c, amp, z, u, limit):
     k = n % 2
     p = 1 - k
     zero = drive_n - drive_n
+    m0 = np.int64(0)  # column 0 as a typed int: a literal 0 would compile the helpers a second time
     bad = False
     if k == 1:
         for m in range(N - 1):
             fx, fy = _cell_force(pairs, k, p, drive_n, zero, m, m + 1, m)
             bad = bad | _step_cell(u, n, m, c, fx, fy, amp, z, limit)
-        fx, fy = _cell_force(pairs, k, p, drive_n, zero, N - 1, 0, N - 1)
+        fx, fy = _cell_force(pairs, k, p, drive_n, zero, N - 1, m0, N - 1)
         return bad | _step_cell(u, n, N - 1, c, fx, fy, amp, z, limit)
     for m in range(1, N):
         fx, fy = _cell_force(pairs, k, p, drive_n, zero, m, m, m - 1)
         bad = bad | _step_cell(u, n, m, c, fx, fy, amp, z, limit)
-    fx, fy = _cell_force(pairs, k, p, drive_n, zero, 0, 0, N - 1)
-    return bad | _step_cell(u, n, 0, c, fx, fy, amp, z, limit)
+    fx, fy = _cell_force(pairs, k, p, drive_n, zero, m0, m0, N - 1)
+    return bad | _step_cell(u, n, m0, c, fx, fy, amp, z, limit)

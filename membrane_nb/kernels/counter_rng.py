@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._jit import bits_float32, float32_bits, jit
+from ._jit import bits_float32, float32_bits, helper, jit
 
 _GAMMA = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -32,7 +32,7 @@ _ONE = np.uint64(1)
 _TWO_M53 = 2.0**-53
 
 
-@jit(inline="always")
+@helper
 def mix64(z):
     """SplitMix64 finaliser: a bijection of uint64 with full avalanche."""
     z = (z ^ (z >> _S30)) * _M1
@@ -40,20 +40,20 @@ def mix64(z):
     return z ^ (z >> _S31)
 
 
-@jit(inline="always")
+@helper
 def hash64(key, counter):
     """64 random bits for draw ``counter`` of stream ``key`` (both uint64)."""
     return mix64(key ^ mix64((counter + _ONE) * _GAMMA))
 
 
-@jit(inline="always")
+@helper
 def hash_halves(key, counter):
     """``hash64(key, counter)`` as two uint32: (upper 32 bits, lower 32 bits)."""
     bits = hash64(key, counter)
     return np.uint32(bits >> _S32), np.uint32(bits & _LOW32)
 
 
-@jit(inline="always")
+@jit
 def uniform(key, counter):
     """A float64 uniform on [0, 1) with 53 random bits."""
     return np.float64(hash64(key, counter) >> _S11) * _TWO_M53
@@ -96,7 +96,7 @@ _MANT32 = np.int32(0x007FFFFF)
 _EXP_ONE32 = np.int32(0x3F800000)
 
 
-@jit(inline="always")
+@helper
 def log32(x):
     """ln x for a normal positive float32, branch-free (about 1 ulp).
 
@@ -122,7 +122,7 @@ def log32(x):
     return _F(e) * _F_LN2 + (t + (p * t * z - _FH * z))
 
 
-@jit(inline="always")
+@helper
 def cos_sin_turn32(k):
     """(cos, sin) in float32 of the angle 2 pi k / 2**32 for an integer 0 <= k < 2**32, branch-free.
 
@@ -146,7 +146,7 @@ def cos_sin_turn32(k):
     return sign * cs, sign * sn
 
 
-@jit(inline="always")
+@helper
 def normal_from_bits(hi, lo):
     """Two standard normals (float32) by Box-Muller from two 32-bit integers (any integer type).
 
@@ -160,7 +160,7 @@ def normal_from_bits(hi, lo):
     return r * c, r * s
 
 
-@jit(inline="always")
+@jit
 def normal_pair(key, counter):
     """Two independent standard normals (float32 values) from one 64-bit hash (Box-Muller).
 
