@@ -8,7 +8,8 @@ Prints, per element and best of ``--reps`` timings of an in-kernel loop over 128
 - a float32-seeded reciprocal square root with one third-order correction (the rejected
   alternative of docs/performance.md), with its error in ulps against a correctly rounded
   reference (``decimal``, 50 digits);
-- the noise row: one loop over ``normal_pair`` against the kernel's two loops (``row_noise``).
+- the noise row: one loop that hashes and transforms each cell (``normal_pair``'s arithmetic)
+  against the kernel's two loops (``row_noise``).
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from decimal import Decimal, getcontext
 import numpy as np
 
 from membrane_nb.kernels._jit import jit
-from membrane_nb.kernels.counter_rng import normal_pair
+from membrane_nb.kernels.counter_rng import hash_halves, normal_from_bits
 from membrane_nb.kernels.step import row_noise
 
 _ONE32 = np.float32(1.0)
@@ -54,7 +55,8 @@ def _noise_one_loop(key, z, reps):
     for r in range(reps):
         base = np.uint64(r * N)
         for m in range(N):
-            a, b = normal_pair(key, base + np.uint64(m))
+            hi, lo = hash_halves(key, base + np.uint64(m))
+            a, b = normal_from_bits(hi, lo)
             z[0, m] = a
             z[1, m] = b
 
@@ -109,7 +111,7 @@ def main(argv=None) -> None:
     bits = np.empty((2, n), np.uint32)
     one = _best(_noise_one_loop, (key, z), args.reps // 4, n, args.repeat)
     two = _best(_noise_two_loops, (key, bits, z), args.reps // 4, n, args.repeat)
-    print(f"noise row, one loop over normal_pair: {one:.2f} ns per pair of normals")
+    print(f"noise row, one loop (hash + transform per cell): {one:.2f} ns per pair of normals")
     print(f"noise row, hash loop + 32-bit transform loop (row_noise): {two:.2f} ns per pair of normals")
 
 
