@@ -2,7 +2,7 @@
 
     python benchmarks/throughput.py [--out docs]
 
-Takes about 10 minutes on 2 cores. ``membrane-nb bench`` is the quick version.
+Takes 3-5 minutes on 2 cores. ``membrane-nb bench`` is the quick version.
 """
 
 from __future__ import annotations
