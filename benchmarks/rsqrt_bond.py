@@ -11,8 +11,9 @@ divide, and refine y to full float64 precision:
   float64), then one third-order correction y + y e (1/2 + 3 e / 8), e = 1 - x y^2;
 - ``magic seed``: y0 from the integer "magic constant" bit trick (no divider at all), two Newton
   steps, then a fourth-order correction;
-- ``... + fma``: the same with explicit fused multiply-adds (``llvm.fma``, exactly rounded, so
-  JIT on and off could still agree; numba does not contract a * b + c without fastmath).
+- ``... + fma``: the same with explicit fused multiply-adds (``llvm.fma``; numba does not
+  contract a * b + c without fastmath). An FMA is exactly rounded, so JIT-off runs could still
+  match bit for bit, but only through a software FMA: Python 3.11 has no ``math.fma``.
 
 Each variant runs the same loop over every bond of an N = 128 lattice (the kernel's bond loop
 without the wrap-around bonds), interleaved, best of ``--repeat``; the error is measured in ulps

@@ -36,7 +36,7 @@ def bench_scene(
     kappa=(0.25, 0.75),
     epsilon=0.0,
 ):
-    """The reference workload of PERFORMANCE.md with one knob changed."""
+    """The reference workload (N = 128, LDM, kappa in [0.25, 0.75], sigma = 0.2, dt = 0.05) with one knob changed."""
     return load_scene(
         {
             "model": {
@@ -109,8 +109,8 @@ def numpy_rate(N: int = 128, precision: str = "float64", seconds: float = 0.5) -
 def machine() -> dict:
     """The conditions a throughput number needs: CPU, threads, numba and numpy versions.
 
-    Threads are ``membrane_nb.threads``' pool over serial ``nogil`` kernels (numba's threading
-    layer is not used), as many as ``numba.get_num_threads()``.
+    Threads are ``membrane_nb.threads``' pool over serial ``nogil`` kernels, as many as
+    ``numba.get_num_threads()``; no kernel runs on numba's threading layer.
     """
     cpu = platform.processor() or platform.machine()
     try:

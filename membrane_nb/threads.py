@@ -7,8 +7,8 @@ realization has its own noise stream and its own scratch, so the result is the s
 whatever the number of threads or the split.
 
 Why not ``numba.prange``: a parallel driver compiles its loop body a second time as a gufunc,
-which cost 2-5 s of the cold compilation (docs/performance.md, "Compilation"), while the thread
-pool costs nothing to compile and only tens of microseconds per kernel call.
+which cost about 3 s of every cold start (docs/performance.md, "Compilation"), while the thread
+pool costs nothing to compile.
 
 The number of threads is numba's setting, ``numba.get_num_threads()``: ``NUMBA_NUM_THREADS`` or
 ``numba.set_num_threads`` choose it, as they would for a ``prange`` kernel.
@@ -18,17 +18,17 @@ from __future__ import annotations
 
 import os
 import threading
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor, wait
 
+_PREFIX = "membrane_nb"
 _lock = threading.Lock()
 _pool: ThreadPoolExecutor | None = None
-_pool_size = 0
 
 
 def _reset_after_fork() -> None:
-    # a forked child inherits the pool object but none of its threads
-    global _pool, _pool_size
-    _pool, _pool_size = None, 0
+    # a forked child inherits the pool object but none of its threads, and maybe a held lock
+    global _pool, _lock
+    _pool, _lock = None, threading.Lock()
 
 
 if hasattr(os, "register_at_fork"):
@@ -36,10 +36,17 @@ if hasattr(os, "register_at_fork"):
 
 
 def n_threads() -> int:
-    """Threads a kernel call may use: numba's ``get_num_threads()``."""
+    """Threads a kernel call may use: numba's ``get_num_threads()`` for the calling thread.
+
+    numba loads its threading layer to answer (no kernel uses it); where no layer can be loaded
+    this falls back to ``NUMBA_NUM_THREADS``.
+    """
     import numba  # here, so that importing this module compiles and loads nothing
 
-    return int(numba.get_num_threads())
+    try:
+        return int(numba.get_num_threads())
+    except (ValueError, ImportError):  # e.g. NUMBA_THREADING_LAYER names a layer that is not installed
+        return int(numba.config.NUMBA_NUM_THREADS)
 
 
 def blocks(n: int, parts: int) -> list[tuple[int, int]]:
@@ -54,19 +61,27 @@ def blocks(n: int, parts: int) -> list[tuple[int, int]]:
     return out
 
 
-def _get_pool(workers: int) -> ThreadPoolExecutor:
-    global _pool, _pool_size
+def _get_pool() -> ThreadPoolExecutor:
+    """The shared pool, created once with ``NUMBA_NUM_THREADS - 1`` workers (never resized)."""
+    global _pool
     with _lock:
-        if _pool is None or _pool_size < workers:
-            if _pool is not None:
-                _pool.shutdown(wait=True)
-            _pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="membrane_nb")
-            _pool_size = workers
+        if _pool is None:
+            import numba
+
+            workers = max(1, int(numba.config.NUMBA_NUM_THREADS) - 1)
+            _pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix=_PREFIX)
         return _pool
+
+
+def _on_pool_thread() -> bool:
+    return threading.current_thread().name.startswith(_PREFIX)
 
 
 def over_realizations(kernel, n_real: int, *args, threads: int | None = None) -> None:
     """Call ``kernel(*args, r0, r1)`` for contiguous blocks covering realizations 0 .. n_real - 1.
+
+    Returns, or raises, only after every block has finished, also when the calling thread is
+    interrupted (Ctrl-C) while it waits: no block is still writing the arrays afterwards.
 
     Parameters
     ----------
@@ -78,27 +93,34 @@ def over_realizations(kernel, n_real: int, *args, threads: int | None = None) ->
     *args
         The kernel's other arguments, the same for every block.
     threads : int, optional
-        Default :func:`n_threads`. With the JIT disabled every block runs in the calling thread
-        (Python kernels hold the GIL, and NumPy's error state is per thread).
+        Default :func:`n_threads`. Every block runs in the calling thread with the JIT disabled
+        (Python kernels hold the GIL, and NumPy's error state is per thread) and when the caller
+        is itself one of the pool's threads (a nested call must not wait on its own pool).
     """
     from .kernels._jit import jit_disabled
 
     t = n_threads() if threads is None else threads
-    parts = blocks(n_real, 1 if jit_disabled() else t)
+    serial = jit_disabled() or _on_pool_thread()
+    parts = blocks(n_real, 1 if serial else t)
     if len(parts) == 1:
         kernel(*args, *parts[0])
         return
-    pool = _get_pool(len(parts) - 1)
+    pool = _get_pool()
     futures = [pool.submit(kernel, *args, r0, r1) for r0, r1 in parts[1:]]
     error = None
     try:
         kernel(*args, *parts[0])
-    except BaseException as exc:  # wait for the other blocks before raising: they write the same arrays
+    except BaseException as exc:  # the other blocks write the same arrays: wait for them first
         error = exc
-    for f in futures:
+    pending = set(futures)
+    while pending:
         try:
-            f.result()
-        except BaseException as exc:
+            _, pending = wait(pending)
+        except BaseException as exc:  # e.g. KeyboardInterrupt while waiting: keep waiting
             error = error or exc
+    for f in futures:
+        exc = f.exception()
+        if exc is not None and error is None:
+            error = exc
     if error is not None:
         raise error

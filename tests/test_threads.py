@@ -1,11 +1,17 @@
 """The thread pool that runs kernels over blocks of realizations."""
 
+import os
+import signal
 import threading
+import time
 
 import numpy as np
 import pytest
 
+from membrane_nb.kernels._jit import jit_disabled
 from membrane_nb.threads import blocks, over_realizations
+
+needs_threads = pytest.mark.skipif(jit_disabled(), reason="with the JIT off every block runs in the calling thread")
 
 
 @pytest.mark.parametrize("n", [0, 1, 2, 3, 7, 64])
@@ -19,31 +25,68 @@ def test_blocks_cover_every_realization_once_in_order(n, parts):
     assert max(sizes) - min(sizes) <= 1
 
 
+@needs_threads
 def test_each_block_runs_once_and_concurrently():
     seen, names = [], set()
-    barrier = threading.Barrier(3, timeout=10)
+    barrier = threading.Barrier(2, timeout=10)
 
     def kernel(out, r0, r1):
         names.add(threading.current_thread().name)
-        barrier.wait()  # all three blocks must be running at the same time to pass
+        barrier.wait()  # both blocks must be running at the same time to get past this
         out[r0:r1] += 1
         seen.append((r0, r1))
 
     out = np.zeros(7, int)
-    over_realizations(kernel, 7, out, threads=3)
-    assert sorted(seen) == [(0, 3), (3, 5), (5, 7)]
+    over_realizations(kernel, 7, out, threads=2)
+    assert sorted(seen) == [(0, 4), (4, 7)]
     np.testing.assert_array_equal(out, 1)
-    assert len(names) == 3
+    assert len(names) == 2
 
 
-def test_an_error_in_one_block_is_raised_after_every_block_finished():
+@needs_threads
+@pytest.mark.parametrize("failing", [0, 2])
+def test_an_error_in_one_block_is_raised_after_every_block_finished(failing):
     done = []
 
     def kernel(r0, r1):
-        if r0 == 0:
-            raise MemoryError("block 0")
+        if r0 == failing:
+            raise MemoryError(f"block {r0}")
+        time.sleep(0.2)  # the other block is still running when the error is raised
         done.append(r0)
 
-    with pytest.raises(MemoryError, match="block 0"):
+    with pytest.raises(MemoryError, match=f"block {failing}"):
         over_realizations(kernel, 4, threads=2)
-    assert done == [2]
+    assert done == [2 - failing]
+
+
+@needs_threads
+def test_ctrl_c_while_waiting_returns_only_after_every_block_finished():
+    done = []
+
+    def kernel(r0, r1):
+        if r0 > 0:  # the pool's block: interrupt the caller, which is waiting for it
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.3)
+            done.append(r0)
+
+    with pytest.raises(KeyboardInterrupt):
+        over_realizations(kernel, 2, threads=2)
+    assert done == [1]
+
+
+@needs_threads
+def test_a_call_from_a_pool_thread_runs_its_blocks_in_that_thread():
+    inner = []
+
+    def inner_kernel(r0, r1):
+        inner.append((threading.current_thread().name, r0, r1))
+
+    def outer(r0, r1):
+        if r0 > 0:
+            over_realizations(inner_kernel, 4, threads=2)
+
+    caller = threading.Thread(target=over_realizations, args=(outer, 2), kwargs={"threads": 2}, daemon=True)
+    caller.start()
+    caller.join(timeout=10)
+    assert not caller.is_alive(), "the nested call deadlocked"
+    assert len(inner) == 1 and inner[0][1:] == (0, 4) and inner[0][0].startswith("membrane_nb")

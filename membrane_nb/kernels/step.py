@@ -5,7 +5,8 @@ the perfect lattice, component 0 = x, 1 = y. It is updated in place, row by
 row: the force on row n needs rows n - 1, n and n + 1, and by the time row n
 is written the bond pairs (n - 1, n) and (n, n + 1) have both been evaluated
 from the old values, so a one-row lag makes the in-place update exact. Only
-row-sized scratch (and, for Heun, two per-thread lattices) is allocated.
+row-sized scratch (and, for Heun, four lattices per block of realizations) is
+allocated.
 
 The drivers are serial ``nogil`` kernels over a block of realizations r0 .. r1 - 1;
 ``membrane_nb.threads`` runs blocks on several threads. Each block owns its
