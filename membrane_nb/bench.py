@@ -23,6 +23,7 @@ import numpy as np
 from .engine import Ensemble
 from .lattice import Lattice
 from .scene import load_scene
+from .threads import PARALLELISM
 
 
 def bench_scene(
@@ -125,7 +126,7 @@ def machine() -> dict:
         "cpu": cpu,
         "threads": numba.config.NUMBA_NUM_THREADS,
         "numba": numba.__version__,
-        "parallelism": "thread pool over nogil kernels",
+        "parallelism": PARALLELISM,
         "numpy": np.__version__,
         "python": platform.python_version(),
     }

@@ -37,6 +37,7 @@ def provenance() -> dict[str, str]:
     import numba
 
     from . import __version__
+    from .threads import PARALLELISM, n_threads
 
     return {
         "membrane_nb_version": __version__,
@@ -44,8 +45,8 @@ def provenance() -> dict[str, str]:
         "numpy_version": np.__version__,
         "xarray_version": xr.__version__,
         "python_version": platform.python_version(),
-        "numba_num_threads": str(numba.get_num_threads()),
-        "parallelism": "thread pool over nogil kernels, numba_num_threads threads",
+        "numba_num_threads": str(n_threads()),
+        "parallelism": PARALLELISM,
         "jit": "disabled" if numba.config.DISABLE_JIT else "enabled",
     }
 

@@ -20,6 +20,7 @@ import os
 import threading
 from concurrent.futures import ThreadPoolExecutor, wait
 
+PARALLELISM = "thread pool over nogil kernels"  # how kernels use threads, for provenance and benchmarks
 _PREFIX = "membrane_nb"
 _lock = threading.Lock()
 _pool: ThreadPoolExecutor | None = None

@@ -17,7 +17,7 @@ ALLOWED = {
     "observables": {"lattice"},
     "threads": {"kernels"},
     "engine": {"kernels", "lattice", "model", "observables", "params", "rng", "threads"},
-    "io": {"engine", "observables", "params"},
+    "io": {"engine", "observables", "params", "threads"},
     "scene": {"params", "autodt"},
     "autodt": {"engine", "params"},
     "stats": set(),
@@ -26,7 +26,7 @@ ALLOWED = {
     "figures": {"scene", "theory"},
     "api": {"engine", "io", "scene", "params"},
     "sweep": {"engine", "io", "params", "scene", "sweep"},
-    "bench": {"engine", "lattice", "scene"},
+    "bench": {"engine", "lattice", "scene", "threads"},
     "cli": {"api", "bench", "engine", "figures", "io", "params", "scene", "stats", "sweep"},
 }
 
