@@ -24,11 +24,12 @@ from __future__ import annotations
 
 import argparse
 import time
-from decimal import Decimal, getcontext
 
 import numba
 import numpy as np
 from llvmlite import ir
+from micro import rsqrt_seeded as rs_f32  # the float32-seeded 1/sqrt, and the ulp measure, of micro.py
+from micro import ulp_error
 from numba.core import cgutils
 from numba.extending import intrinsic
 
@@ -53,13 +54,6 @@ def fma(typingctx, a, b, c):
         return builder.call(fn, args)
 
     return numba.types.float64(a, b, c), codegen
-
-
-@jit(inline="always", cache=False)
-def rs_f32(x):
-    y = np.float64(_ONE32 / np.sqrt(np.float32(x)))
-    e = 1.0 - x * (y * y)
-    return y + y * (e * (0.5 + 0.375 * e))
 
 
 @jit(inline="always", cache=False)
@@ -166,10 +160,8 @@ def main(argv=None) -> None:
     ap.add_argument("--repeat", type=int, default=9)
     ap.add_argument("--reps", type=int, default=300)
     args = ap.parse_args(argv)
-    getcontext().prec = 50
     rng = np.random.default_rng(0)
     xs = np.concatenate([10 ** rng.uniform(-24, 30, 20_000), 1 + rng.uniform(-0.5, 0.5, 20_000)])
-    exact = np.array([float(1 / Decimal(float(v)).sqrt()) for v in xs])
     N = 128
     u = 0.05 * rng.standard_normal((2, N, N))
     kap = rng.uniform(0.25, 0.75, (N - 1, 2, N))
@@ -179,7 +171,7 @@ def main(argv=None) -> None:
     for name, (rs, use_fma) in VARIANTS.items():
         ys = np.empty_like(xs)
         _vector(rs)(xs, ys)
-        e = np.abs(ys - exact) / np.spacing(exact)
+        e = ulp_error(xs, ys)
         errors[name] = (e.max(), np.mean(e == 0))
         loops[name] = _bond_loop(spring if use_fma is None else _spring_with(rs, use_fma))
         loops[name](u, kap, 1.0, h, tiny, pairs, 1)
