@@ -227,7 +227,10 @@ def table(rows: list[dict]) -> str:
 
 
 def write_json(path, rows, extra=None) -> None:
-    with open(path, "w") as fh:
+    """Write the rows and the machine description to ``path`` (atomically)."""
+    from .files import atomic_write
+
+    with atomic_write(path) as tmp, open(tmp, "w") as fh:
         json.dump({"machine": machine(), "rows": rows, **(extra or {})}, fh, indent=1)  # extra may set machine
 
 

@@ -17,7 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
+from . import memory
 from . import observables as obs
+from .files import atomic_write
 from .lattice import Lattice
 from .model import Disorder, draw_disorder, drive_profile, noise_amplitude, runaway_limit
 from .params import Scene
@@ -80,6 +82,7 @@ class Ensemble:
     """
 
     def __init__(self, scene: Scene, disorder: Disorder | None = None) -> None:
+        memory.check(scene)  # refuse what cannot fit before allocating anything
         self.scene = scene
         m, r = scene.model, scene.run
         self.lattice = Lattice(m.N, m.a0)
@@ -384,10 +387,8 @@ class Ensemble:
         arrays["observed"] = np.array(sorted(self._observed), dtype=np.int64)
         for s, u in self._piv_saved.items():
             arrays[f"piv:{s}"] = u
-        tmp = path.with_name(path.name + ".part")
-        with open(tmp, "wb") as fh:
+        with atomic_write(path) as tmp, open(tmp, "wb") as fh:
             np.savez(fh, **arrays)
-        tmp.replace(path)
 
     def load_checkpoint(self, path: str | Path) -> None:
         """Restore the state saved by :meth:`save_checkpoint` into this ensemble (same scene)."""

@@ -1,0 +1,193 @@
+"""Output files: one atomic writer for every output, and the checks made before a run.
+
+Every file the package writes (run datasets, sweep point files, ``sweep.nc``,
+check-points, figures) goes through :func:`atomic_write`: the content is
+written to a hidden temporary file in the target folder, given the mode the
+user's umask asks for (0644 under umask 022, as any other tool's output), and
+renamed over the target only when it is complete. An exception or a signal
+during the write removes the temporary file, so a file that exists is whole
+and a failed write leaves nothing behind.
+
+:func:`check_output_file` and :func:`check_output_folder` refuse, before
+anything runs, the outputs that would destroy an input or could not be
+written.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import os
+import tempfile
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+
+# the C libraries (netCDF, HDF5) report a failed write as RuntimeError: these are what they say
+_C_WRITE_ERRORS = ("NetCDF", "HDF")
+
+
+class WriteError(OSError):
+    """An output could not be written; nothing partial was left behind."""
+
+
+def current_umask() -> int:
+    """The process's umask, read without changing it where the system allows (Linux)."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)  # elsewhere: read it by setting it, and put it back at once
+    os.umask(mask)
+    return mask
+
+
+def partial_prefix(path: Path) -> str:
+    """Prefix of the temporary files of ``path``: ``.NAME.`` (they end in ``.part``)."""
+    return f".{path.name}."
+
+
+@contextlib.contextmanager
+def atomic_write(path: str | Path) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; rename it to ``path`` when the block succeeds.
+
+    The temporary file is ``.NAME.XXXXXXXX.part`` in the target's folder (same
+    file system, so the rename is atomic). It gets mode ``0o666 & ~umask``. On
+    any exception, ``KeyboardInterrupt`` and the package's signal exits
+    included, it is removed and the exception goes on. A ``RuntimeError`` of
+    the netCDF or HDF5 library (what a full disk raises there) becomes a
+    :class:`WriteError`.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to create or replace.
+    """
+    path = Path(path)
+    folder = path.parent
+    fd, name = tempfile.mkstemp(prefix=partial_prefix(path), suffix=".part", dir=folder)
+    os.close(fd)
+    tmp = Path(name)
+    try:
+        os.chmod(tmp, 0o666 & ~current_umask())
+        yield tmp
+        os.replace(tmp, path)
+    except RuntimeError as exc:
+        tmp.unlink(missing_ok=True)
+        if any(s in str(exc) for s in _C_WRITE_ERRORS):
+            raise WriteError(errno.EIO, f"{exc} (is the disk full?)", str(path)) from None
+        raise
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def same_file(a: str | Path, b: str | Path) -> bool:
+    """True when ``a`` and ``b`` name one file (symlinks, ``..`` and hard links included)."""
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        try:
+            return Path(a).resolve() == Path(b).resolve()
+        except OSError:
+            return False
+
+
+def _refuse_inputs(path: Path, inputs: Iterable[str | Path], what: str) -> None:
+    for src in inputs:
+        if src is not None and Path(src).exists() and same_file(path, src):
+            raise FileExistsError(f"{what} {path}: is the input file {src}; give another output name")
+
+
+def _writable_folder(folder: Path, what: str, path: Path) -> None:
+    if not folder.is_dir():
+        raise FileNotFoundError(f"{what} {path}: folder {folder} does not exist")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise PermissionError(f"{what} {path}: folder {folder} is not writable")
+
+
+def check_output_file(
+    path: str | Path, *, force: bool = False, inputs: Iterable[str | Path] = (), what: str = "output"
+) -> Path:
+    """Check, before a run, that ``path`` can be written as a file.
+
+    Raises
+    ------
+    FileExistsError
+        ``path`` is one of ``inputs`` (whatever ``force`` says), or exists and
+        ``force`` is false.
+    IsADirectoryError
+        ``path`` is empty, ends with a separator or names a folder.
+    FileNotFoundError, PermissionError
+        Its folder is missing or not writable.
+    """
+    text = str(path)
+    if not text:
+        raise IsADirectoryError(f"{what}: empty path; give a file name such as run.nc")
+    if text.endswith(("/", os.sep)):
+        raise IsADirectoryError(f"{what} {text}: names a folder; give a file name such as {text}run.nc")
+    path = Path(text)
+    _refuse_inputs(path, inputs, what)
+    if path.is_dir():
+        raise IsADirectoryError(f"{what} {path}: is a folder; give a file name such as {path / 'run.nc'}")
+    if path.exists() and not force:
+        raise FileExistsError(f"{what} {path}: exists; pass --force to overwrite it")
+    _writable_folder(path.parent, what, path)
+    return path
+
+
+def check_output_folder(path: str | Path, *, inputs: Iterable[str | Path] = (), what: str = "output") -> Path:
+    """Check, before a run, that ``path`` is or can become a writable folder (it is not created here).
+
+    Raises
+    ------
+    FileExistsError
+        ``path`` is one of ``inputs`` or an existing file that is not a folder.
+    FileNotFoundError, PermissionError
+        Neither it nor its nearest existing parent is a writable folder.
+    """
+    text = str(path)
+    if not text:
+        raise IsADirectoryError(f"{what}: empty path; give a folder name")
+    path = Path(text)
+    _refuse_inputs(path, inputs, what)
+    if path.exists():
+        if not path.is_dir():
+            raise FileExistsError(f"{what} {path}: exists and is not a folder; give a folder name")
+        _writable_folder(path, what, path)
+        return path
+    parent = path.absolute().parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise FileExistsError(f"{what} {path}: {parent} is not a folder")
+    _writable_folder(parent, what, path)
+    return path
+
+
+@contextlib.contextmanager
+def file_lock(path: str | Path, *, blocking: bool = True) -> Iterator[bool]:
+    """Hold an exclusive ``flock`` on ``path`` (created if missing) while the block runs.
+
+    Yields True when the lock is held, False when ``blocking`` is false and
+    another process holds it. The lock goes with the process: a process that
+    is killed releases it. The lock file itself is left in place (removing it
+    would race with a process waiting on it).
+    """
+    import fcntl
+
+    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | (0 if blocking else fcntl.LOCK_NB))
+        except BlockingIOError:
+            yield False
+            return
+        try:
+            yield True
+        finally:
+            fcntl.flock(fd, fcntl.LOCK_UN)
+    finally:
+        os.close(fd)

@@ -1,0 +1,128 @@
+"""How much memory a run needs, estimated before anything is allocated.
+
+A scene whose state, per-bond arrays, scratch and recorded observables do not
+fit in the memory this process can use is refused with the estimate and what
+is available (a one-line :class:`MemoryLimitError`), instead of a
+``MemoryError`` half-way through the disorder draws or a run killed by the
+system. The estimate follows the engine's allocations (``model.draw_disorder``,
+``engine.Ensemble``, ``kernels.step``, ``io.to_dataset``); tests compare it
+with the peak that ``tracemalloc`` measures.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from .params import Scene, SceneError
+
+GIB = 2.0**30
+
+
+class MemoryLimitError(SceneError):
+    """A scene that needs more memory than is available."""
+
+
+def estimate(scene: Scene) -> dict[str, float]:
+    """Bytes a run of ``scene`` allocates at its peak, by part.
+
+    Returns
+    -------
+    dict of str to float
+        ``state`` (initial and current displacements), ``bonds`` (per-bond
+        stiffness and rest lengths, equilibrium shifts and the temporaries of
+        their computation), ``scratch`` (per-thread kernel buffers and the
+        force and velocity fields of one observation), ``records`` (the
+        observables, twice: as recorded and stacked into the dataset) and
+        ``total``.
+    """
+    m, r, o = scene.model, scene.run, scene.observe
+    N, R = m.N, r.realizations
+    C, B = N * N, 2 * N * (N - 1)
+    isz = 4 if r.precision == "float32" else 8
+    f64 = 8
+    state = R * 2 * C * f64 + (R * 2 * C * isz if isz != f64 else 0)
+    bonds = 0.0
+    if not m.homogeneous:
+        bonds += R * B * f64 + (R * B * isz if isz != f64 else 0)
+    if m.epsilon > 0:
+        # shift, rest lengths, and rest_lengths()'s temporaries (difference vectors, squares)
+        bonds += R * 2 * C * f64 + R * B * f64 + (R * B * isz if isz != f64 else 0) + 3 * R * B * f64
+    bonds += 6 * B * f64 + 3 * C * f64  # lattice tables
+    threads = max(1, os.cpu_count() or 1)
+    per_thread = (8 * C if r.integrator == "heun" else 0) * isz + 20 * N * isz
+    # one observation: spring forces, their float64 copy, the drift velocity, positions
+    scratch = threads * per_thread + R * 2 * C * (isz + 3 * f64)
+    if o.velocity == "piv":
+        scratch += 2 * R * 2 * C * f64  # start states waiting for their end step
+    rec = 0.0
+    if o.row_velocity is not None:
+        rec += len(o.row_velocity.times) * R * N * f64
+    if o.order_parameter is not None:
+        rec += len(o.order_parameter.times) * R * (N + 1) * f64
+    if o.traction is not None:
+        rec += len(o.traction.times) * R * len(o.traction.layers) * N * 2 * f64
+    if o.velocity_correlation is not None:
+        rec += (len(o.velocity_correlation.times) + 1) * 3 * (o.velocity_correlation.max_lag + 1) * f64
+    if o.snapshot is not None:
+        rec += len(o.snapshot.times) * R * C * 2 * 2 * f64
+    if o.network:
+        rec += 2 * R * B * f64 + R * C * 2 * f64 + 2 * B * f64
+    records = 2 * rec
+    parts = {"state": float(state), "bonds": float(bonds), "scratch": float(scratch), "records": float(records)}
+    parts["total"] = sum(parts.values())
+    return parts
+
+
+def available() -> float:
+    """Bytes this process can still allocate: MemAvailable, capped by a cgroup limit if one is set."""
+    avail = float("inf")
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                avail = float(line.split()[1]) * 1024
+                break
+    except (OSError, ValueError, IndexError):
+        pass
+    for limit, usage in (
+        ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
+        ("/sys/fs/cgroup/memory/memory.limit_in_bytes", "/sys/fs/cgroup/memory/memory.usage_in_bytes"),
+    ):
+        try:
+            lim = Path(limit).read_text().strip()
+            if lim != "max" and float(lim) < 2**60:
+                avail = min(avail, float(lim) - float(Path(usage).read_text().strip()))
+            break
+        except (OSError, ValueError):
+            continue
+    if avail == float("inf"):
+        try:
+            avail = float(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+        except (ValueError, OSError, AttributeError):
+            pass
+    return avail
+
+
+def _size(b: float) -> str:
+    return f"{b / GIB:.3g} GiB" if b >= 0.1 * GIB else f"{b / 2**20:.3g} MiB"
+
+
+def check(scene: Scene, *, fraction: float = 0.9) -> dict[str, float]:
+    """Raise :class:`MemoryLimitError` when ``scene`` needs more than ``fraction`` of the available memory.
+
+    Returns
+    -------
+    dict
+        The estimate of :func:`estimate`.
+    """
+    need = estimate(scene)
+    have = available()
+    if need["total"] > fraction * have:
+        m, r = scene.model, scene.run
+        biggest = max(("state", "bonds", "scratch", "records"), key=need.__getitem__)
+        raise MemoryLimitError(
+            f"model.N = {m.N}, run.realizations = {r.realizations}: the run needs about {_size(need['total'])} "
+            f"({biggest} {_size(need[biggest])}) but {_size(have)} is available; reduce model.N, "
+            "run.realizations or the observation times"
+        )
+    return need
