@@ -9,9 +9,7 @@ always complete.
 
 from __future__ import annotations
 
-import os
 import platform
-import tempfile
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -20,15 +18,23 @@ import xarray as xr
 
 from . import observables as obs
 from .engine import RunResult
+from .files import atomic_write, check_output_file
 
+# attributes of the index and label coordinates; labels (strings) have no units
 _COORD_DOCS = {
-    "realization": ("1", "global realization index"),
-    "row": ("1", "row n, counted from the wound edge"),
-    "layer": ("1", "row n of a traction layer"),
-    "column": ("1", "column m within the row"),
-    "cell": ("1", "flat cell index n * N + m"),
-    "bond": ("1", "bond index (n * 2 + family) * N + m"),
-    "lag": ("1", "lag in cells along Y or in bonds along a diagonal"),
+    "realization": {"units": "1", "long_name": "global realization index"},
+    "row": {"units": "1", "long_name": "row n, counted from the wound edge"},
+    "layer": {"units": "1", "long_name": "row n of a traction layer"},
+    "column": {"units": "1", "long_name": "column m within the row"},
+    "cell": {"units": "1", "long_name": "flat cell index n * N + m"},
+    "bond": {"units": "1", "long_name": "bond index (n * 2 + family) * N + m"},
+    "lag": {"units": "1", "long_name": "lag in cells along Y or in bonds along a diagonal"},
+    "component": {"long_name": "vector component: x (along X, away from the wound) or y (along Y)"},
+    "direction": {
+        "long_name": "direction of the correlation: y (cells along Y), diag_p (b bonds, Y increasing) "
+        "or diag_m (a bonds, Y decreasing)"
+    },
+    "end": {"long_name": "end of a bond: upper (the cell in row n) or lower (the cell in row n + 1)"},
 }
 
 
@@ -66,7 +72,7 @@ def to_dataset(result: RunResult, *, include_timing: bool = True) -> xr.Dataset:
     coords: dict[str, tuple] = {"realization": ("realization", result.realizations)}
     for name, ts in result.times.items():
         td = obs.time_dim(name)
-        coords[td] = (td, ts, {"units": "t0", "long_name": f"observation time of {name}"})
+        coords[td] = (td, ts, {**obs.unit_attrs("t0"), "long_name": f"observation time of {name}"})
     dims_used = {d for var in result.data for d in obs.VARIABLES[var].dims}
     if "row" in dims_used:
         coords["row"] = ("row", np.arange(N))
@@ -91,14 +97,20 @@ def to_dataset(result: RunResult, *, include_timing: bool = True) -> xr.Dataset:
     data_vars = {}
     for var, arr in result.data.items():
         spec = obs.VARIABLES[var]
-        data_vars[var] = (spec.dims, arr, {"units": spec.units, "long_name": spec.long_name})
+        data_vars[var] = (spec.dims, arr, spec.attrs)
     ds = xr.Dataset(data_vars, coords=coords)
-    for c, (units, long_name) in _COORD_DOCS.items():
+    for c, doc in _COORD_DOCS.items():
         if c in ds.coords:
-            ds[c].attrs.update(units=units, long_name=long_name)
+            ds[c].attrs.update(doc)
     o = scene.observe
+    prov = provenance()
+    created = datetime.now(timezone.utc).isoformat(timespec="seconds") if include_timing else None
+    # without timing the history has no time either, so that datasets stay bitwise comparable
+    history = f"membrane_nb {prov['membrane_nb_version']}: run of scene {scene.name}"
     attrs = {
         "title": f"membrane_nb run of scene {scene.name}",
+        "Conventions": obs.CONVENTIONS,
+        "history": history if created is None else f"{created} {history}",
         "scene_name": scene.name,
         "scene_yaml": scene.text,
         "seed": scene.run.seed,
@@ -111,9 +123,10 @@ def to_dataset(result: RunResult, *, include_timing: bool = True) -> xr.Dataset:
             if o.velocity == "drift"
             else f"piv: V = (R(t) - R(t - tau)) / tau, tau = {o.piv_interval:g}"
         ),
-        "units_note": "model units: length a0, time t0, force f0",
+        "units_note": obs.MODEL_UNITS_NOTE,
+        "model_units_scales": obs.MODEL_UNITS_SCALES,
         "noise_tails": "normals by Box-Muller from 32-bit uniforms: |Z| <= 6.66",
-        **provenance(),
+        **prov,
     }
     if scene.dt_auto:
         attrs["dt_auto"] = scene.dt_auto
@@ -126,44 +139,60 @@ def to_dataset(result: RunResult, *, include_timing: bool = True) -> xr.Dataset:
         zb = o.order_parameter.zero_below
         attrs["phi_zero_below"] = "off" if zb is None else f"cells with -V_X < {zb:g} set to V = 0"
     if include_timing:
-        attrs["created"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
+        attrs["created"] = created
         attrs.update({f"stats_{k}": float(v) for k, v in result.stats.items()})
     ds.attrs.update(attrs)
     return ds
 
 
-def check_writable(path: str | Path, force: bool = False) -> Path:
-    """Fail early (before a run) when ``path`` cannot be written.
+def netcdf_encoding(ds: xr.Dataset) -> dict[str, dict]:
+    """Per-variable netCDF encoding of a dataset written by the package.
+
+    - Strings (labels such as ``component``, ``point_key``) become character
+      arrays (``char name(n, stringK)``), which every CF tool reads; netCDF-4
+      ``string`` variables are CF only from CF-1.8 on and older checkers reject
+      them. xarray reads them back as the same strings.
+    - 64-bit integers (indices, counts) are stored as 32-bit ``int`` when
+      every value fits, as they always do in practice: CF-1.8 (section 2.2)
+      has no 64-bit integer type (CF-1.9 added it). They read back as int32
+      with the same values; a variable with a value beyond 32 bits (a
+      realization index >= 2**31) stays int64.
+    - Coordinates get no ``_FillValue``: CF 2.5.1 does not allow missing values
+      in coordinate variables, and xarray would otherwise add NaN to every
+      float coordinate.
+
+    Data values are not changed; float data variables keep xarray's default
+    encoding.
+    """
+    i32 = np.iinfo(np.int32)
+    enc: dict[str, dict] = {}
+    for name, var in ds.variables.items():
+        e = {}
+        if var.dtype.kind in "OUS":
+            e["dtype"] = "S1"
+        elif var.dtype.kind == "i" and var.dtype.itemsize > 4:
+            if var.size == 0 or (i32.min <= var.values.min() and var.values.max() <= i32.max):
+                e["dtype"] = "int32"
+        if name in ds.coords:
+            e["_FillValue"] = None
+        if e:
+            enc[str(name)] = e
+    return enc
+
+
+def write_netcdf(ds: xr.Dataset, path: str | Path, *, force: bool = True) -> Path:
+    """Write ``ds`` to ``path`` atomically (see :func:`membrane_nb.files.atomic_write`).
 
     Raises
     ------
     FileExistsError
-        When the file exists and ``force`` is false.
-    PermissionError, FileNotFoundError
-        When its folder is missing or not writable.
+        ``path`` exists and ``force`` is false.
+    WriteError
+        The write failed (a full disk, for example); nothing was left behind.
     """
-    path = Path(path)
-    if path.exists() and not force:
-        raise FileExistsError(f"{path}: exists; pass --force to overwrite")
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise FileNotFoundError(f"{path}: folder {folder} does not exist")
-    if not os.access(folder, os.W_OK):
-        raise PermissionError(f"{path}: folder {folder} is not writable")
-    return path
-
-
-def write_netcdf(ds: xr.Dataset, path: str | Path, *, force: bool = True) -> Path:
-    """Write ``ds`` to ``path`` atomically (temporary file in the same folder, then rename)."""
-    path = check_writable(path, force=force)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent or ".")
-    os.close(fd)
-    try:
-        ds.to_netcdf(tmp, engine="netcdf4")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    path = check_output_file(path, force=force)
+    with atomic_write(path) as tmp:
+        ds.to_netcdf(tmp, engine="netcdf4", encoding=netcdf_encoding(ds))
     return path
 
 

@@ -5,8 +5,12 @@ Each :class:`Variable` has its dims, units and long name; each observable
 datasets from this registry and the tests check datasets against it.
 
 Units are those of the model: length a0, time t0, force f0 (see
-``docs/model.md``); ``"1"`` marks a dimensionless quantity. The functions below
-are NumPy reductions evaluated at observation times only.
+``docs/model.md``); ``"1"`` marks a dimensionless quantity. UDUNITS, and so
+every CF tool, reads "a0" and "t0" as dimensionless and cannot read "f0", so a
+file never puts a model unit into ``units``: a quantity in model units is
+written with ``units = "1"`` (its value is a pure number, the ratio to the
+model scale) and ``model_units`` naming the scale (:func:`unit_attrs`). The
+functions below are NumPy reductions evaluated at observation times only.
 """
 
 from __future__ import annotations
@@ -15,19 +19,54 @@ from dataclasses import dataclass
 
 import numpy as np
 
+# CF version of the files (io, sweep); cfchecker 4.1.0 checks up to CF-1.8 (tests/test_cf.py)
+CONVENTIONS = "CF-1.8"
+# model units a quantity may have ("1": dimensionless); membrane_nb.units converts each of them
+MODEL_UNITS = ("1", "a0", "t0", "f0", "a0/t0", "f0/a0", "f0 t0/a0", "f0^2 t0")
+# the paper's numerical estimates; membrane_nb.units holds the same numbers (a test checks)
+MODEL_UNITS_SCALES = "a0 = 20 um (cell spacing), t0 = 36 s, f0 = 2e-06 N (numerical estimates of Bameta et al.)"
+MODEL_UNITS_NOTE = (
+    "values are in model units (length a0, time t0, force f0), so a quantity's value is a pure number "
+    "and its CF units attribute is 1; its model_units attribute names the scale it is measured in "
+    "(absent: dimensionless); scales in model_units_scales; membrane_nb.units.to_physical converts"
+)
+
+
+def unit_attrs(model_units: str) -> dict[str, str]:
+    """The netCDF unit attributes of a quantity in ``model_units``.
+
+    ``{"units": "1"}`` for a dimensionless quantity, else ``{"units": "1",
+    "model_units": model_units}``: UDUNITS reads "a0" and "t0" as dimensionless
+    and cannot read "f0", so the model scale cannot be the CF ``units``.
+
+    Examples
+    --------
+    >>> unit_attrs("a0/t0")
+    {'units': '1', 'model_units': 'a0/t0'}
+    """
+    if model_units not in MODEL_UNITS:
+        raise ValueError(f"unknown model units {model_units!r} (known: {', '.join(MODEL_UNITS)})")
+    return {"units": "1"} if model_units == "1" else {"units": "1", "model_units": model_units}
+
 
 @dataclass(frozen=True)
 class Variable:
-    """One dataset variable: name, dims, units and long name."""
+    """One dataset variable: name, dims, model units and long name."""
 
     name: str
     dims: tuple[str, ...]
-    units: str
+    model_units: str
     long_name: str
 
     def __post_init__(self) -> None:
-        if not self.units:
+        if not self.model_units:
             raise ValueError(f"variable {self.name} has no units")
+        unit_attrs(self.model_units)  # a known model unit
+
+    @property
+    def attrs(self) -> dict[str, str]:
+        """Its netCDF attributes: ``units``, ``model_units`` (if not dimensionless), ``long_name``."""
+        return {**unit_attrs(self.model_units), "long_name": self.long_name}
 
 
 def time_dim(observable: str) -> str:
@@ -203,15 +242,19 @@ def reference_markdown() -> str:
         "# Observables",
         "",
         "Generated from `membrane_nb.observables` by `python -m membrane_nb.observables > docs/observables.md`.",
-        "Units are model units (length a0, time t0, force f0; `1` is dimensionless).",
+        "Values are in model units (length a0, time t0, force f0; `1` is dimensionless). In the netCDF files",
+        'each of these variables has the CF attribute `units = "1"` (its values are pure numbers: UDUNITS',
+        'reads "a0" and "t0" as dimensionless and cannot read "f0"), and one in model units also has',
+        "`model_units` holding the entry of the column below, as have the time coordinates (`t0`); see",
+        "docs/model.md.",
         "",
-        "| scene key (observe:) | variable | dims | units | meaning |",
+        "| scene key (observe:) | variable | dims | model units | meaning |",
         "|---|---|---|---|---|",
     ]
     for key, names in OBSERVABLES.items():
         for name in names:
             v = VARIABLES[name]
-            lines.append(f"| `{key}` | `{name}` | {', '.join(v.dims)} | {v.units} | {v.long_name} |")
+            lines.append(f"| `{key}` | `{name}` | {', '.join(v.dims)} | {v.model_units} | {v.long_name} |")
     return "\n".join(lines) + "\n"
 
 

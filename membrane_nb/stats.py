@@ -60,10 +60,11 @@ def traction_moments(ds: xr.Dataset, over: tuple[str, ...] = ("realization", "co
     d = t - mean
     m2 = (d**2).mean(over)
     m4 = (d**4).mean(over)
+    units = {k: t.attrs[k] for k in ("units", "model_units") if k in t.attrs} or {"units": "f0"}
     out = xr.Dataset(
         {
-            "mean": mean.assign_attrs(units=t.attrs.get("units", "f0"), long_name="mean traction"),
-            "std": np.sqrt(m2).assign_attrs(units=t.attrs.get("units", "f0"), long_name="traction std"),
+            "mean": mean.assign_attrs(**units, long_name="mean traction"),
+            "std": np.sqrt(m2).assign_attrs(**units, long_name="traction std"),
             "excess_kurtosis": (m4 / m2**2 - 3.0).assign_attrs(units="1", long_name="excess kurtosis"),
         }
     )

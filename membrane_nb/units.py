@@ -1,8 +1,15 @@
 """Physical units from the paper's section "Numerical Estimates".
 
 a0 = 20 um (cell spacing), t0 = 36 s (so t = 100 is one hour), f0 = 2e-6 N. A traction is a force
-per cell, reported as a stress over the cell area a0^2 (1e-3 f0 is 5 Pa). Model units in the
-datasets are strings built from ``a0``, ``t0`` and ``f0`` (see ``observables.VARIABLES``).
+per cell, reported as a stress over the cell area a0^2 (1e-3 f0 is 5 Pa).
+
+A dataset of the package holds pure numbers in model units: a quantity in model units has the CF
+attribute ``units = "1"`` and ``model_units`` naming its scale ("a0", "a0/t0", ..., see
+``observables.MODEL_UNITS``), because UDUNITS reads "a0" and "t0" as dimensionless and cannot read
+"f0" (docs/model.md). :func:`to_physical` turns such a dataset into one in physical units whose
+``units`` are UDUNITS strings (um, h, um/h, N, Pa, N/m, N s/m, N^2 s), so that CF tools read
+them correctly. Files written before the ``model_units`` attribute (model units in ``units``)
+are converted too.
 """
 
 from __future__ import annotations
@@ -13,7 +20,7 @@ A0_UM = 20.0  # um
 T0_S = 36.0  # s
 F0_N = 2e-6  # N
 
-# model unit -> (factor, physical unit); tractions ("f0" on a traction variable) become Pa
+# model unit -> (factor, physical unit as a UDUNITS string); tractions ("f0" on a traction variable) become Pa
 CONVERSIONS: dict[str, tuple[float, str]] = {
     "a0": (A0_UM, "um"),
     "t0": (T0_S / 3600.0, "h"),
@@ -21,6 +28,7 @@ CONVERSIONS: dict[str, tuple[float, str]] = {
     "a0/t0": (A0_UM / (T0_S / 3600.0), "um/h"),
     "f0/a0": (F0_N / (A0_UM * 1e-6), "N/m"),
     "f0 t0/a0": (F0_N * T0_S / (A0_UM * 1e-6), "N s/m"),
+    "f0^2 t0": (F0_N**2 * T0_S, "N^2 s"),
 }
 TRACTION_PA = F0_N / (A0_UM * 1e-6) ** 2  # f0 over a0^2 in Pa (5000)
 
@@ -43,24 +51,42 @@ def convert(value: float, units: str, *, traction: bool = False) -> tuple[float,
     return value * factor, phys
 
 
-def to_physical(ds: xr.Dataset) -> xr.Dataset:
-    """A copy of a run or sweep dataset in physical units, with updated ``units`` attributes.
+def model_units(attrs: dict) -> str | None:
+    """The model unit a variable's values are in, from its attributes; None if dimensionless or physical.
 
-    Variables and coordinates in a0, t0, f0, a0/t0, f0/a0 and f0 t0/a0 are converted; tractions
-    become Pa over a0^2; dimensionless ones ("1") are left alone. The attribute
-    ``physical_units`` records the conversion.
+    ``units = "1"`` with ``model_units`` (files of this version), or a model unit in ``units``
+    itself (older files). A variable already converted by :func:`to_physical` has a physical
+    ``units`` and gives None.
+    """
+    units = attrs.get("units")
+    if units == "1":
+        return attrs.get("model_units")
+    if units in CONVERSIONS:
+        return units
+    return None
+
+
+def to_physical(ds: xr.Dataset) -> xr.Dataset:
+    """A copy of a run or sweep dataset in physical units, with UDUNITS ``units`` attributes.
+
+    Variables and coordinates in a0, t0, f0, a0/t0, f0/a0, f0 t0/a0 and f0^2 t0 (their
+    ``model_units``, see :func:`model_units`) are converted; tractions become Pa over a0^2;
+    dimensionless ones are left alone. A converted variable loses ``model_units`` (its values
+    are no longer in model units) and records it as ``converted_from_model_units``; the global
+    attribute ``physical_units`` records the conversion. Converting twice changes nothing.
     """
     out = ds.copy()
     for name in list(out.variables):
         var = out[name]
-        units = var.attrs.get("units")
-        if units in (None, "1", "") or name in ("bond_cell",):
+        mu = model_units(var.attrs)
+        if mu is None or name in ("bond_cell",):
             continue
         traction = name == "traction"
-        if not traction and units not in CONVERSIONS:
+        if not (traction and mu == "f0") and mu not in CONVERSIONS:
             continue
-        factor, phys = convert(1.0, units, traction=traction)
-        attrs = {**var.attrs, "units": phys, "model_units": units}
+        factor, phys = convert(1.0, mu, traction=traction)
+        attrs = {k: v for k, v in var.attrs.items() if k != "model_units"}
+        attrs.update(units=phys, converted_from_model_units=mu)
         if name in out.coords:
             out = out.assign_coords({name: (var.dims, var.values * factor, attrs)})
         else:
@@ -68,4 +94,9 @@ def to_physical(ds: xr.Dataset) -> xr.Dataset:
     out.attrs["physical_units"] = (
         f"a0 = {A0_UM:g} um, t0 = {T0_S:g} s, f0 = {F0_N:g} N; traction over a0^2 (1 f0 = {TRACTION_PA:g} Pa)"
     )
+    if "units_note" in out.attrs:
+        out.attrs["units_note"] = (
+            "values are in physical units (units holds UDUNITS strings), converted from model units by "
+            "membrane_nb.units.to_physical; converted_from_model_units names each variable's model unit"
+        )
     return out

@@ -107,7 +107,9 @@ def test_dataset_follows_the_registry(tmp_path):
     for name, spec in obs.VARIABLES.items():
         assert name in ds, name
         assert ds[name].dims == spec.dims
-        assert ds[name].attrs["units"] == spec.units and ds[name].attrs["long_name"]
+        assert ds[name].attrs == spec.attrs and ds[name].attrs["long_name"]
+        # CF units: "1" (a pure number); the model scale, if any, in model_units (docs/model.md)
+        assert ds[name].attrs["units"] == "1" and ds[name].attrs.get("model_units", "1") == spec.model_units
     assert np.isfinite(ds["phi"]).all() and ds.sizes["t_order_parameter"] == 3
     for key in ("seed", "scene_yaml", "membrane_nb_version", "numba_version"):
         assert key in ds.attrs

@@ -38,7 +38,21 @@ def test_dataset_conversion_updates_values_and_units():
     assert ph["vx_row"].attrs["units"] == "um/h" and ph["traction"].attrs["units"] == "Pa"
     assert ph["t_row_velocity"].attrs["units"] == "h" and ph["position0"].attrs["units"] == "um"
     np.testing.assert_array_equal(ph["phi"].values, ds["phi"].values)  # dimensionless: unchanged
-    assert ds["vx_row"].attrs["units"] == "a0/t0"  # the original is untouched
+    assert ph["vx_row"].attrs["converted_from_model_units"] == "a0/t0" and "model_units" not in ph["vx_row"].attrs
+    assert ds["vx_row"].attrs["units"] == "1" and ds["vx_row"].attrs["model_units"] == "a0/t0"  # the original
+    again = to_physical(ph)  # nothing is left in model units: converting twice changes nothing
+    np.testing.assert_array_equal(again["vx_row"].values, ph["vx_row"].values)
+    assert again["vx_row"].attrs["units"] == "um/h"
+    # a file written before model_units (model units in units itself) converts the same way
+    old = ds.copy(deep=True)
+    for var in old.variables.values():
+        if "model_units" in var.attrs:
+            var.attrs["units"] = var.attrs.pop("model_units")
+    assert old["traction"].attrs["units"] == "f0" and old["t_row_velocity"].attrs["units"] == "t0"
+    ph_old = to_physical(old)
+    for name in ph.variables:
+        np.testing.assert_array_equal(ph_old[name].values, ph[name].values)
+        assert ph_old[name].attrs == ph[name].attrs, name
 
 
 def test_theory_module_matches_the_test_reference():
