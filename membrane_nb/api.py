@@ -10,11 +10,12 @@ import xarray as xr
 
 from .engine import Ensemble
 from .io import to_dataset
-from .scene import DEFAULT_SCENE, load_scene
+from .params import Scene
+from .scene import DEFAULT_SCENE, load_scene, require_observables
 
 
 def run(
-    scene: str | Path | Mapping = DEFAULT_SCENE,
+    scene: str | Path | Mapping | Scene = DEFAULT_SCENE,
     overrides: Mapping[str, Any] | None = None,
     *,
     progress: bool = False,
@@ -25,8 +26,9 @@ def run(
 
     Parameters
     ----------
-    scene : str, path or mapping
-        Built-in scene name, YAML file or parsed mapping (default ``"demo"``).
+    scene : str, path, mapping or Scene
+        Built-in scene name, YAML file, parsed mapping or a validated
+        :class:`~membrane_nb.params.Scene` (default ``"demo"``).
     overrides : mapping, optional
         Dotted keys, ``{"model.c0": 7, "run.dt": 0.05}``.
     progress : bool
@@ -43,10 +45,30 @@ def run(
 
     Examples
     --------
-    >>> ds = membrane_nb.run("demo", N=16, t_end=10, realizations=2)  # doctest: +SKIP
-    >>> ds.Phi.mean("realization")  # doctest: +SKIP
+    A short run of the built-in demo scene on a small lattice. The demo observes the row
+    velocities at t = 100 and 500, so a shorter ``t_end`` needs observation times within it:
+
+    >>> import membrane_nb
+    >>> ds = membrane_nb.run("demo", {"observe.row_velocity.times": [5, 10]}, N=16, t_end=10, realizations=2)
+    >>> ds.Phi.dims
+    ('realization', 't_order_parameter')
+    >>> ds.sizes["realization"], ds.sizes["row"]
+    (2, 16)
+    >>> ds.t_row_velocity.values.tolist()
+    [5.0, 10.0]
+
+    A scene can also be a mapping; the keys it leaves out take their defaults:
+
+    >>> scene = {
+    ...     "model": {"N": 8, "drive": "pm"},
+    ...     "run": {"t_end": 2, "realizations": 3},
+    ...     "observe": {"order_parameter": {"every": 1}},
+    ... }
+    >>> ds = membrane_nb.run(scene, include_timing=False)
+    >>> ds.Phi.shape  # realizations x observation times t = 0, 1, 2
+    (3, 3)
     """
     merged = dict(overrides or {})
     merged.update(params)
-    sc = load_scene(scene, merged)
+    sc = require_observables(load_scene(scene, merged))
     return to_dataset(Ensemble(sc).run(progress=progress), include_timing=include_timing)

@@ -1,16 +1,58 @@
-"""Command line: ``membrane-nb run | scenes``. argparse only; the work is done elsewhere."""
+"""Command line: ``membrane-nb run | sweep | figures | scenes | bench``. argparse only; the work is done elsewhere.
+
+Exit statuses (docs/scenes.md): 0 done; 1 an output could not be written
+(nothing partial is left); 2 bad input or an output that is refused before
+anything runs; 3 a realization diverged; 128 + the signal number when
+interrupted by Ctrl-C (130), SIGHUP (129) or SIGTERM (143). Every error is one
+line on standard error, never a traceback.
+"""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import signal
 import sys
+import threading
 import time
-from pathlib import Path
+
+EXIT_WRITE, EXIT_INPUT, EXIT_DIVERGED = 1, 2, 3
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, handled like Ctrl-C: the run stops and partial files are removed."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+@contextlib.contextmanager
+def _signals_as_interrupts():
+    """Turn SIGTERM and SIGHUP into :class:`Terminated` while the block runs (main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    fired = []
+
+    def handler(signum, frame):
+        if fired:  # a second signal while cleaning up: let the clean-up finish
+            return
+        fired.append(signum)
+        raise Terminated(signum)
+
+    sigs = [signal.SIGTERM] + ([signal.SIGHUP] if hasattr(signal, "SIGHUP") else [])
+    old = {s: signal.signal(s, handler) for s in sigs}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
 
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str):  # one line, exit 2, like every other input error
-        self.exit(2, f"{self.prog}: error: {message}\n")
+        self.exit(EXIT_INPUT, f"{self.prog}: error: {message}\n")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -41,35 +83,43 @@ def _parser() -> argparse.ArgumentParser:
     ex = w.add_mutually_exclusive_group()
     ex.add_argument("--workers", type=int, help="run on a local dask cluster of this many worker processes")
     ex.add_argument("--scheduler", help="address of an existing dask scheduler")
+    w.add_argument("--force", action="store_true", help="replace a sweep.nc of a different sweep in the folder")
     w.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
 
 
 def _run(args) -> int:
     from .api import run
-    from .io import check_writable, write_netcdf
-    from .scene import load_scene, parse_assignment
+    from .files import check_output_file
+    from .io import write_netcdf
+    from .scene import load_scene, parse_assignment, require_observables, resolve_source
     from .stats import summary_lines
 
     overrides = dict(parse_assignment(s) for s in args.sets)
+    source = resolve_source(args.scene)
     scene = load_scene(args.scene, overrides)
-    out = Path(args.output) if args.output else Path(f"{scene.name}.nc")
-    check_writable(out, force=args.force)
-    ds = run(args.scene, overrides, progress=args.progress)
-    write_netcdf(ds, out, force=args.force)
+    out = args.output if args.output is not None else f"{scene.name}.nc"
+    check_output_file(out, force=args.force, inputs=[source] if source else [], what="-o")
+    require_observables(scene)
+    ds = run(scene, progress=args.progress)
+    path = write_netcdf(ds, out, force=args.force)
     for line in summary_lines(ds):
         print(line)
-    print(f"wrote {out}")
+    print(f"wrote {path}")
     return 0
 
 
 def _sweep(args) -> int:
+    from .files import check_output_folder
     from .sweep import load_sweep, run_sweep
 
     cfg = load_sweep(args.sweep)
-    out = Path(args.output) if args.output else Path(cfg.name)
+    out = args.output if args.output is not None else cfg.name
+    check_output_folder(out, inputs=[args.sweep, *cfg.inputs], what="-o")
     t0 = time.perf_counter()
-    path = run_sweep(cfg, out, workers=args.workers, scheduler=args.scheduler, progress=not args.no_progress)
+    path = run_sweep(
+        cfg, out, workers=args.workers, scheduler=args.scheduler, progress=not args.no_progress, force=args.force
+    )
     n = 1
     for s in cfg.shape:
         n *= s
@@ -80,7 +130,10 @@ def _sweep(args) -> int:
 
 def _bench(args) -> int:
     from .bench import machine, quick_suite, table, write_json
+    from .files import check_output_file
 
+    if args.json is not None:
+        check_output_file(args.json, force=True, what="--json")
     rows = quick_suite()
     m = machine()
     print(f"# {m['cpu']}, {m['threads']} threads; numba {m['numba']} ({m['parallelism']}); numpy {m['numpy']}")
@@ -95,8 +148,6 @@ def _bench(args) -> int:
 def _figures(args) -> int:
     from .figures import draw
 
-    if not Path(args.result).is_file():
-        raise FileNotFoundError(f"{args.result}: no such file")
     for p in draw(args.result, args.output):
         print(f"wrote {p}")
     return 0
@@ -112,37 +163,49 @@ def _scenes() -> int:
     return 0
 
 
+def _error(message: str) -> None:
+    print(f"membrane-nb: error: {message}", file=sys.stderr)
+
+
+def _kept(exc: BaseException) -> str:
+    """What an interrupted or failed sweep kept, as the driver recorded it on the exception."""
+    note = getattr(exc, "sweep_note", None)
+    return f"; {note}" if note else "; nothing was written"
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``membrane-nb`` and ``python -m membrane_nb``; returns the exit status."""
     from .engine import DivergenceError
+    from .files import WriteError
     from .params import SceneError
 
     args = _parser().parse_args(argv)
+    commands = {"run": _run, "sweep": _sweep, "bench": _bench, "figures": _figures}
     try:
-        if args.command == "run":
-            return _run(args)
-        if args.command == "sweep":
-            return _sweep(args)
-        if args.command == "bench":
-            return _bench(args)
-        if args.command == "figures":
-            return _figures(args)
-        return _scenes()
+        with _signals_as_interrupts():
+            if args.command in commands:
+                return commands[args.command](args)
+            return _scenes()
     except SceneError as exc:
-        where = getattr(args, "scene", None)
-        if args.command == "sweep":
-            where = None  # sweep errors name their file themselves
-        print(f"membrane-nb: error: {where}: {exc}" if where else f"membrane-nb: error: {exc}", file=sys.stderr)
-        return 2
-    except (FileExistsError, FileNotFoundError, PermissionError, IsADirectoryError) as exc:
-        print(f"membrane-nb: error: {exc}", file=sys.stderr)
-        return 2
+        _error(f"{exc.where}: {exc}" if exc.where else str(exc))
+        return EXIT_INPUT
     except DivergenceError as exc:
-        print(f"membrane-nb: error: {exc}; nothing was written", file=sys.stderr)
-        return 3
+        _error(f"{exc}{_kept(exc)}")
+        return EXIT_DIVERGED
+    except WriteError as exc:
+        _error(f"cannot write output {exc.filename}: {exc.strerror}")
+        return EXIT_WRITE
+    except (FileExistsError, FileNotFoundError, PermissionError, IsADirectoryError, NotADirectoryError) as exc:
+        _error(str(exc) if not exc.strerror else f"{exc.filename or ''}: {exc.strerror}".lstrip(": "))
+        return EXIT_INPUT
     except OSError as exc:  # e.g. a full disk while writing: the atomic write left no partial file
-        print(f"membrane-nb: error: cannot write output: {exc.strerror or exc}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print("membrane-nb: interrupted; nothing was written", file=sys.stderr)
-        return 130
+        _error(f"cannot write output: {exc.strerror or exc}")
+        return EXIT_WRITE
+    except MemoryError:
+        _error("out of memory; reduce model.N, run.realizations or the observation times")
+        return EXIT_INPUT
+    except KeyboardInterrupt as exc:
+        signum = exc.signum if isinstance(exc, Terminated) else signal.SIGINT
+        what = "interrupted" if signum == signal.SIGINT else f"terminated by {signal.Signals(signum).name}"
+        print(f"membrane-nb: {what}{_kept(exc)}", file=sys.stderr)
+        return 128 + int(signum)

@@ -18,6 +18,8 @@ import numpy as np
 import xarray as xr
 import yaml
 
+from .files import atomic_write, check_output_folder
+from .params import SceneError
 from .scene import load_scene
 from .theory import chain_velocity, continuum_velocity
 
@@ -26,7 +28,7 @@ def _plt():
     try:
         import matplotlib
     except ImportError:  # pragma: no cover - exercised only without the extra
-        raise SystemExit("membrane-nb figures needs matplotlib: pip install 'membrane_nb[plot]'") from None
+        raise SceneError("membrane-nb figures needs matplotlib: pip install 'membrane_nb[plot]'") from None
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -157,13 +159,62 @@ def fig5(ds, plt):
     return {"fig5_cvv": fig}
 
 
+# panel -> the variable it needs, and the scene key that records it
+PANELS = {
+    "2a": ("vx_row", "observe.row_velocity"),
+    "2b/2c": ("phi", "observe.order_parameter"),
+    "3/4": ("traction", "observe.traction"),
+    "5": ("cvv", "observe.velocity_correlation"),
+}
+
+
+def _open(path: Path) -> xr.Dataset:
+    """Open a run dataset for drawing; anything else is a one-line :class:`SceneError`."""
+    if path.is_dir():
+        raise SceneError(f"{path}: is a folder; give a run's netCDF file (membrane-nb run -o FILE.nc)")
+    if not path.is_file():
+        raise SceneError(f"{path}: no such file")
+    try:
+        with xr.open_dataset(path, engine="netcdf4") as ds:
+            ds = ds.load()
+    except (OSError, ValueError, RuntimeError) as exc:
+        raise SceneError(f"{path}: cannot be read as netCDF ({str(exc).splitlines()[0][:80]})") from None
+    if "sweep_name" in ds.attrs:
+        raise SceneError(
+            f"{path}: is a sweep dataset; membrane-nb figures draws one run (each point-<key>.nc in the sweep's "
+            "folder is one; point_key in sweep.nc names them)"
+        )
+    if "scene_yaml" not in ds.attrs:
+        raise SceneError(f"{path}: was not written by membrane-nb run (no scene_yaml attribute); nothing to draw")
+    if not any(var in ds for var, _ in PANELS.values()):
+        needs = "; ".join(f"Fig. {k} needs {var} ({key})" for k, (var, key) in PANELS.items())
+        raise SceneError(f"{path}: holds nothing a panel can draw: {needs}")
+    return ds
+
+
+def _save(fig, path: Path, plt) -> None:
+    fig.tight_layout()
+    with atomic_write(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+
+
 def draw(path: str | Path, out_dir: str | Path) -> list[Path]:
-    """Draw every panel the dataset at ``path`` supports into ``out_dir``; returns the PNG paths."""
+    """Draw every panel the run dataset at ``path`` supports into ``out_dir``; returns the PNG paths.
+
+    Raises
+    ------
+    SceneError
+        ``path`` is not a run dataset of this package, or holds nothing to draw
+        (the message says which observable each panel needs). Nothing is
+        created then, not even ``out_dir``.
+    FileExistsError
+        ``out_dir`` is ``path`` itself or an existing file.
+    """
+    path, out_dir = Path(path), Path(out_dir)
+    check_output_folder(out_dir, inputs=[path], what="-o")
+    ds = _open(path)
     plt = _plt()
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    with xr.open_dataset(path) as ds:
-        ds = ds.load()
     figs = {}
     if "vx_row" in ds:
         figs.update(fig2a(ds, plt))
@@ -173,12 +224,19 @@ def draw(path: str | Path, out_dir: str | Path) -> list[Path]:
         figs.update(fig34(ds, plt))
     if "cvv" in ds:
         figs.update(fig5(ds, plt))
-    stem = Path(path).stem
+    created = not out_dir.exists()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    stem = path.stem
     written = []
-    for name, fig in figs.items():
-        p = out_dir / f"{stem}_{name}.png"
-        fig.tight_layout()
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        written.append(p)
+    try:
+        for name, fig in figs.items():
+            p = out_dir / f"{stem}_{name}.png"
+            _save(fig, p, plt)
+            written.append(p)
+    except BaseException:
+        for fig in figs.values():
+            plt.close(fig)
+        if created and not any(out_dir.iterdir()):
+            out_dir.rmdir()
+        raise
     return written

@@ -19,7 +19,21 @@ VELOCITIES = ("drift", "piv")
 
 
 class SceneError(ValueError):
-    """A scene (or sweep) that cannot be run; the message is one line naming the key."""
+    """A scene (or sweep) that cannot be run; the message is one line naming the key.
+
+    ``where`` is the scene's file or built-in name when the message does not
+    already name it (the command line puts it in front).
+    """
+
+    def __init__(self, message: str, where: str | None = None) -> None:
+        super().__init__(message)
+        self.where = where
+
+
+def short(value, limit: int = 60) -> str:
+    """``repr(value)``, cut to about ``limit`` characters for an error message."""
+    text = repr(value)
+    return text if len(text) <= limit else f"{text[: limit - 3]}... ({len(text)} characters)"
 
 
 def _meta(units: str, doc: str) -> dict:
@@ -50,18 +64,18 @@ class ModelParams:
     far_edge: str = field(default="free", metadata=_meta("", "free or fixed (row N-1 clamped)"))
 
     def __post_init__(self) -> None:
-        _require(isinstance(self.N, int) and self.N >= 2, "model.N", f"must be an integer >= 2, got {self.N!r}")
+        _require(isinstance(self.N, int) and self.N >= 2, "model.N", f"must be an integer >= 2, got {short(self.N)}")
         for key in ("a0", "c0", "xi"):
             v = getattr(self, key)
-            _require(math.isfinite(v) and v > 0, f"model.{key}", f"must be a finite number > 0, got {v!r}")
+            _require(math.isfinite(v) and v > 0, f"model.{key}", f"must be a finite number > 0, got {short(v)}")
         for key in ("F0", "sigma", "delta"):
             v = getattr(self, key)
-            _require(math.isfinite(v) and v >= 0, f"model.{key}", f"must be a finite number >= 0, got {v!r}")
-        _require(self.drive in DRIVES, "model.drive", f"must be one of {', '.join(DRIVES)}, got {self.drive!r}")
+            _require(math.isfinite(v) and v >= 0, f"model.{key}", f"must be a finite number >= 0, got {short(v)}")
+        _require(self.drive in DRIVES, "model.drive", f"must be one of {', '.join(DRIVES)}, got {short(self.drive)}")
         _require(
             self.far_edge in FAR_EDGES,
             "model.far_edge",
-            f"must be one of {', '.join(FAR_EDGES)}, got {self.far_edge!r}",
+            f"must be one of {', '.join(FAR_EDGES)}, got {short(self.far_edge)}",
         )
         kmin, kmax = self.kappa
         _require(
@@ -72,7 +86,7 @@ class ModelParams:
         _require(
             math.isfinite(self.epsilon) and 0 <= self.epsilon < 0.5 * self.a0,
             "model.epsilon",
-            f"must satisfy 0 <= epsilon < a0/2 = {0.5 * self.a0:g}, got {self.epsilon!r}",
+            f"must satisfy 0 <= epsilon < a0/2 = {0.5 * self.a0:g}, got {short(self.epsilon)}",
         )
 
     @property
@@ -111,25 +125,37 @@ class RunParams:
 
     def __post_init__(self) -> None:
         _require(
-            math.isfinite(self.t_end) and self.t_end >= 0, "run.t_end", f"must be a number >= 0, got {self.t_end!r}"
+            math.isfinite(self.t_end) and self.t_end >= 0,
+            "run.t_end",
+            f"must be a number >= 0, got {short(self.t_end)}",
         )
-        _require(math.isfinite(self.dt) and self.dt > 0, "run.dt", f"must be a number > 0, got {self.dt!r}")
+        _require(math.isfinite(self.dt) and self.dt > 0, "run.dt", f"must be a number > 0, got {short(self.dt)}")
         _require(
             self.integrator in INTEGRATORS,
             "run.integrator",
-            f"must be one of {', '.join(INTEGRATORS)}, got {self.integrator!r}",
+            f"must be one of {', '.join(INTEGRATORS)}, got {short(self.integrator)}",
         )
         _require(
             self.precision in PRECISIONS,
             "run.precision",
-            f"must be one of {', '.join(PRECISIONS)}, got {self.precision!r}",
+            f"must be one of {', '.join(PRECISIONS)}, got {short(self.precision)}",
         )
         for key in ("realizations",):
             v = getattr(self, key)
-            _require(isinstance(v, int) and v >= 1, f"run.{key}", f"must be an integer >= 1, got {v!r}")
+            _require(isinstance(v, int) and v >= 1, f"run.{key}", f"must be an integer >= 1, got {short(v)}")
         for key in ("seed", "first_realization"):
             v = getattr(self, key)
-            _require(isinstance(v, int) and 0 <= v < 2**63, f"run.{key}", f"must be a non-negative integer, got {v!r}")
+            _require(
+                isinstance(v, int) and 0 <= v < 2**63,
+                f"run.{key}",
+                f"must be an integer in [0, 2**63 - 1 = {2**63 - 1}], got {short(v)}",
+            )
+        last = self.first_realization + self.realizations - 1
+        _require(
+            last < 2**63,
+            "run.realizations",
+            f"first_realization + realizations - 1 = {last} exceeds the largest realization index 2**63 - 1",
+        )
         steps = self.t_end / self.dt
         _require(
             steps < 2**53,
@@ -193,13 +219,18 @@ class ObserveParams:
         _require(
             self.velocity in VELOCITIES,
             "observe.velocity",
-            f"must be one of {', '.join(VELOCITIES)}, got {self.velocity!r}",
+            f"must be one of {', '.join(VELOCITIES)}, got {short(self.velocity)}",
         )
         _require(
             math.isfinite(self.piv_interval) and self.piv_interval > 0,
             "observe.piv_interval",
-            f"must be a number > 0, got {self.piv_interval!r}",
+            f"must be a number > 0, got {short(self.piv_interval)}",
         )
+
+    @property
+    def records_nothing(self) -> bool:
+        """True when no observable is requested (a run would record nothing)."""
+        return not self.timed() and not self.network
 
     def timed(self) -> dict[str, Times]:
         """The requested observables that have observation times, by name."""
@@ -231,9 +262,18 @@ class Scene:
         for name, spec in o.timed().items():
             key = f"observe.{name}.times"
             _require(len(spec.times) > 0, key, "must list at least one time")
+            seen: dict[int, float] = {}
             for t in spec.times:
                 _require(0 <= t <= r.t_end, key, f"time {t:g} is outside [0, t_end = {r.t_end:g}]")
-                r.step_of(t, key)
+                s = r.step_of(t, key)
+                if s in seen:
+                    raise SceneError(
+                        f"{key}: time {t:g} is listed twice"
+                        if seen[s] == t
+                        else f"{key}: times {seen[s]:g} and {t:g} are the same step of dt = {r.dt:g}; "
+                        "list each observation time once"
+                    )
+                seen[s] = t
                 if o.velocity == "piv" and name != "traction":
                     _require(
                         t >= o.piv_interval - 1e-12,
@@ -244,8 +284,9 @@ class Scene:
             r.step_of(o.piv_interval, "observe.piv_interval")
         if o.traction is not None:
             _require(len(o.traction.layers) > 0, "observe.traction.layers", "must list at least one layer")
-            for n in o.traction.layers:
+            for i, n in enumerate(o.traction.layers):
                 _require(0 <= n < m.N, "observe.traction.layers", f"layer {n} is outside [0, N = {m.N})")
+                _require(n not in o.traction.layers[:i], "observe.traction.layers", f"layer {n} is listed twice")
         c = o.velocity_correlation
         if c is not None:
             lo, hi = c.rows

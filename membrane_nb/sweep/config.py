@@ -20,8 +20,19 @@ from typing import Any
 
 import yaml
 
-from ..params import SceneError
-from ..scene import SCHEMA, apply_overrides, load_scene, read_raw
+from ..memory import check as check_memory
+from ..params import SceneError, short
+from ..scene import (
+    SCHEMA,
+    apply_overrides,
+    builtin_names,
+    load_scene,
+    parse_yaml,
+    plain,
+    read_raw,
+    read_text,
+    require_observables,
+)
 
 _TOP = ("scene", "set", "grid")
 # N changes the shape of every observable; one sweep per N keeps the dataset rectangular
@@ -41,12 +52,16 @@ class SweepConfig:
     text : str
         The sweep file as given, for provenance.
     name : str
+    inputs : tuple of Path
+        Files the sweep reads besides the sweep file (its base scene), which
+        an output must never replace.
     """
 
     base: dict
     grid: tuple[tuple[str, tuple], ...]
     text: str
     name: str
+    inputs: tuple[Path, ...] = ()
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -74,13 +89,11 @@ def parse_sweep(raw: Any, where: str = "sweep", text: str = "") -> SweepConfig:
     grid = raw.get("grid")
     if not isinstance(grid, dict) or not grid:
         raise _err(where, "grid", "required: a mapping of model keys to non-empty lists")
-    scene_ref = raw["scene"]
-    if not Path(scene_ref).is_absolute() and (Path(where).parent / scene_ref).exists() and where != "sweep":
-        scene_ref = str(Path(where).parent / scene_ref)
+    scene_ref, inputs = _base_scene(raw["scene"], where)
     try:
         base_raw, _ = read_raw(scene_ref)
         base = apply_overrides(base_raw, overrides)
-        load_scene(base)  # the base itself must be valid
+        require_observables(load_scene(base))  # the base itself must be valid
     except SceneError as exc:
         raise SceneError(f"{where}: {exc}") from None
     axes = []
@@ -97,46 +110,78 @@ def parse_sweep(raw: Any, where: str = "sweep", text: str = "") -> SweepConfig:
             hint = f"; did you mean '{close[0]}'?" if close else ""
             raise _err(where, f"grid.{key}", f"unknown model key{hint} (allowed: {', '.join(allowed)})")
         if not isinstance(values, list) or not values:
-            raise _err(where, f"grid.{key}", f"expected a non-empty list, got {values!r}")
+            raise _err(where, f"grid.{key}", f"expected a non-empty list, got {short(values)}")
         if key == "kappa":
             vals = []
             for v in values:
                 if isinstance(v, (int, float)) and not isinstance(v, bool):
                     v = [v, v]
                 if not (isinstance(v, list) and len(v) == 2):
-                    raise _err(where, "grid.kappa", f"expected [kappa_min, kappa_max] pairs, got {v!r}")
+                    raise _err(where, "grid.kappa", f"expected [kappa_min, kappa_max] pairs, got {short(v)}")
                 vals.append(tuple(v))
             values = vals
-        if len({repr(v) for v in values}) != len(values):
-            raise _err(where, f"grid.{key}", f"values must be distinct, got {values!r}")
+        seen = []
+        for v in values:
+            same = [w for w in seen if _same_value(v, w)]
+            if same:
+                raise _err(where, f"grid.{key}", f"values must be distinct: {short(same[0])} and {short(v)} are equal")
+            seen.append(v)
         axes.append((key, tuple(values)))
     cfg = SweepConfig(
         base=base,
         grid=tuple(axes),
         text=text or yaml.safe_dump(raw, sort_keys=False),
         name=Path(where).stem if where != "sweep" else "sweep",
+        inputs=inputs,
     )
     # every point must be a valid scene: report the first bad one with its grid key
     from .grid import points
 
     for p in points(cfg):
         try:
-            load_scene(p.raw)
+            check_memory(load_scene(p.raw))
         except SceneError as exc:
             coords = ", ".join(f"{k}={v}" for k, v in p.coords.items())
             raise SceneError(f"{where}: grid point ({coords}): {exc}") from None
     return cfg
 
 
+def _base_scene(ref: str, where: str) -> tuple[str, tuple[Path, ...]]:
+    """The base scene a sweep names: a file relative to the sweep file's folder, or a built-in name.
+
+    A relative path is never looked up in the working directory (unless the
+    sweep was given as a mapping, ``where == "sweep"``).
+    """
+    if where == "sweep" or Path(ref).is_absolute():
+        path = Path(ref)
+    else:
+        path = Path(where).parent / ref
+    if path.is_file():
+        return str(path), (path,)
+    if ref in builtin_names():
+        return ref, ()
+    if path.suffix in (".yaml", ".yml") or "/" in ref:
+        raise _err(where, "scene", f"no such file {path} (a relative path is read from the sweep file's folder)")
+    return ref, ()  # read_raw names the built-in scenes and suggests one
+
+
+def _same_value(a, b) -> bool:
+    if isinstance(a, tuple) and isinstance(b, tuple):
+        return len(a) == len(b) and all(_same_value(x, y) for x, y in zip(a, b, strict=True))
+    try:
+        return float(a) == float(b)
+    except (TypeError, ValueError):
+        return a == b
+
+
 def load_sweep(path: str | Path) -> SweepConfig:
     """Read and check a sweep file."""
     path = Path(path)
+    text = read_text(path, what="sweep")
     try:
-        text = path.read_text()
-    except OSError as exc:
-        raise SceneError(f"{path}: cannot read: {exc.strerror}") from None
-    try:
-        raw = yaml.safe_load(text)
-    except yaml.YAMLError:
-        raise SceneError(f"{path}: not valid YAML") from None
-    return parse_sweep(raw, str(path), text)
+        raw = parse_yaml(text)
+    except SceneError as exc:
+        raise SceneError(f"{path}: {exc}") from None
+    if raw is None:
+        raise SceneError(f"{path}: the sweep file is empty; it needs scene and grid (docs/sweeps.md)")
+    return parse_sweep(plain(raw), str(path), text)

@@ -19,7 +19,8 @@ import numpy as np
 import xarray as xr
 import yaml
 
-from ..engine import Ensemble
+from ..engine import DivergenceError, Ensemble
+from ..files import file_lock, partial_prefix
 from ..io import open_run, write_netcdf
 from ..params import ModelParams, SceneError
 from ..scene import load_scene
@@ -27,9 +28,21 @@ from .config import SweepConfig
 from .grid import Point, points
 
 SWEEP_FILE = "sweep.nc"
+LOCK_FILE = ".sweep.lock"  # held while sweep.nc is checked and written
+LOCK_DIR = ".locks"  # one lock file per point, held while the point runs
+CONNECT_TIMEOUT_S = 10
 # variables that are the same at every point (the bond table) are stored once
 _STATIC = ("bond_cell",)
-_MODEL_META = {f.name: f.metadata for f in fields(ModelParams)}
+# netCDF attributes of each model key as a grid coordinate: CF units "1" and the model unit in model_units
+# (UDUNITS reads "a0" as dimensionless and cannot read "f0"; see observables.unit_attrs)
+_MODEL_META = {
+    f.name: {
+        "units": "1",
+        **({"model_units": f.metadata["units"]} if f.metadata["units"] not in ("", "1") else {}),
+        "long_name": f.metadata["doc"],
+    }
+    for f in fields(ModelParams)
+}
 
 
 def _complete(path: Path, key: str) -> bool:
@@ -38,34 +51,73 @@ def _complete(path: Path, key: str) -> bool:
     try:
         with xr.open_dataset(path, engine="netcdf4") as ds:
             return ds.attrs.get("point_key") == key
-    except (OSError, ValueError):
+    except (OSError, ValueError, RuntimeError):
         return False
 
 
-def run_point(raw: dict, key: str, out_dir: str) -> dict:
+def _lock_path(out_dir: Path, key: str) -> Path:
+    locks = out_dir / LOCK_DIR
+    locks.mkdir(exist_ok=True)
+    return locks / f"point-{key}.lock"
+
+
+def _remove_partials(out_dir: Path, key: str) -> None:
+    """Remove the temporary files of point ``key``; only call while holding its lock."""
+    prefix = partial_prefix(out_dir / f"point-{key}.nc")  # ".point-KEY.nc."
+    for tmp in out_dir.glob(f"{prefix[:-1]}*.part"):
+        tmp.unlink(missing_ok=True)
+
+
+def run_point(raw: dict, key: str, out_dir: str, wait: bool = False) -> dict:
     """Run one grid point and write its dataset to ``out_dir/point-<key>.nc``.
 
-    Idempotent: a point whose complete file already exists is not run again.
+    Idempotent and safe for concurrent use: the point is run under an
+    exclusive lock (``out_dir/.locks/point-<key>.lock``), so two processes
+    (two sweeps into one folder, or dask workers) never run or write the same
+    point at once, and temporary files are removed only by the lock's holder.
     Runs in the driver's process or on a dask worker.
+
+    Parameters
+    ----------
+    raw : dict
+        The point's resolved scene.
+    key : str
+        Its stable identity (:attr:`membrane_nb.sweep.grid.Point.key`).
+    out_dir : str
+    wait : bool
+        Wait for another process that holds the point's lock (and then skip the
+        point if that process finished it) instead of returning at once.
 
     Returns
     -------
-    dict with ``key``, ``wall_seconds`` and ``bond_updates_per_second``
-    (NaN where the point was already complete).
+    dict with ``key``, ``status`` (``"ran"``, ``"exists"`` or, without
+    ``wait``, ``"busy"``), ``wall_seconds`` and ``bond_updates_per_second``
+    (NaN unless the point ran here).
     """
     from ..io import to_dataset
 
-    path = Path(out_dir) / f"point-{key}.nc"
-    if _complete(path, key):
-        return {"key": key, "wall_seconds": float("nan"), "bond_updates_per_second": float("nan")}
-    t0 = time.perf_counter()
-    result = Ensemble(load_scene(raw)).run()
-    ds = to_dataset(result)
-    wall = time.perf_counter() - t0
-    ds.attrs["point_key"] = key
-    ds.attrs["point_wall_seconds"] = wall
-    write_netcdf(ds, path, force=True)
-    return {"key": key, "wall_seconds": wall, "bond_updates_per_second": result.stats["bond_updates_per_second"]}
+    out = Path(out_dir)
+    path = out / f"point-{key}.nc"
+    nan = float("nan")
+    with file_lock(_lock_path(out, key), blocking=wait) as held:
+        if not held:
+            return {"key": key, "status": "busy", "wall_seconds": nan, "bond_updates_per_second": nan}
+        _remove_partials(out, key)
+        if _complete(path, key):
+            return {"key": key, "status": "exists", "wall_seconds": nan, "bond_updates_per_second": nan}
+        t0 = time.perf_counter()
+        result = Ensemble(load_scene(raw)).run()
+        ds = to_dataset(result)
+        wall = time.perf_counter() - t0
+        ds.attrs["point_key"] = key
+        ds.attrs["point_wall_seconds"] = wall
+        write_netcdf(ds, path, force=True)
+    return {
+        "key": key,
+        "status": "ran",
+        "wall_seconds": wall,
+        "bond_updates_per_second": result.stats["bond_updates_per_second"],
+    }
 
 
 def _grid_coords(cfg: SweepConfig) -> tuple[list[str], dict]:
@@ -83,12 +135,15 @@ def _grid_coords(cfg: SweepConfig) -> tuple[list[str], dict]:
                 coords[name] = (
                     "kappa_range",
                     np.array([v[j] for v in values], dtype=np.float64),
-                    {"units": meta["units"], "long_name": f"{name} of the stiffness range"},
+                    {**meta, "long_name": f"{name} of the stiffness range"},
                 )
         else:
             dims.append(key)
             arr = np.array(values)
-            coords[key] = (key, arr, {"units": meta["units"] or "1", "long_name": meta["doc"]})
+            attrs = dict(meta)
+            if arr.dtype.kind in "US":  # a label (drive, far_edge): no units
+                attrs.pop("units")
+            coords[key] = (key, arr, attrs)
     return dims, coords
 
 
@@ -97,7 +152,10 @@ def combine(cfg: SweepConfig, out_dir: str | Path) -> xr.Dataset:
 
     The grid axes come first (``kappa`` pairs become ``kappa_range`` with
     coordinates ``kappa_min``/``kappa_max``), then each observable's own dims.
-    Per-point wall time and throughput are the ``timing_*`` variables.
+    What may differ between points is a variable over the grid dims, never a
+    global attribute: the time step and integrator each point ran with
+    (``dt``, ``integrator``; they differ with ``run.dt: auto``, whose choice is
+    ``dt_auto``), and its wall time and throughput (``timing_*``).
     """
     out_dir = Path(out_dir)
     pts = points(cfg)
@@ -124,6 +182,22 @@ def combine(cfg: SweepConfig, out_dir: str | Path) -> xr.Dataset:
     )
     wall = np.array([ds.attrs["point_wall_seconds"] for ds in dsets]).reshape(shape)
     rate = np.array([ds.attrs["stats_bond_updates_per_second"] for ds in dsets]).reshape(shape)
+    data_vars["dt"] = (
+        tuple(gdims),
+        np.array([float(ds.attrs["dt"]) for ds in dsets]).reshape(shape),
+        {"units": "1", "model_units": "t0", "long_name": "time step dt the grid point ran with"},
+    )
+    data_vars["integrator"] = (
+        tuple(gdims),
+        np.array([str(ds.attrs["integrator"]) for ds in dsets]).reshape(shape),
+        {"units": "1", "long_name": "integrator the grid point ran with (euler or heun)"},
+    )
+    if any("dt_auto" in ds.attrs for ds in dsets):
+        data_vars["dt_auto"] = (
+            tuple(gdims),
+            np.array([str(ds.attrs.get("dt_auto", "")) for ds in dsets]).reshape(shape),
+            {"units": "1", "long_name": "how run.dt: auto chose dt and the integrator of the grid point"},
+        )
     data_vars["timing_wall_seconds"] = (tuple(gdims), wall, {"units": "s", "long_name": "wall time of the point"})
     data_vars["timing_bond_updates_per_second"] = (
         tuple(gdims),
@@ -139,18 +213,23 @@ def combine(cfg: SweepConfig, out_dir: str | Path) -> xr.Dataset:
         "python_version",
         "seed",
         "drive",
-        "integrator",
         "precision",
-        "dt",
         "velocity_definition",
         "units_note",
+        "model_units_scales",
+        "Conventions",  # as the point files (older point files, reused by a rerun, had none)
         "noise_tails",
         "cvv_note",
         "phi_zero_below",
     )
-    ds.attrs.update({k: first.attrs[k] for k in keep if k in first.attrs})
+    # dt and integrator are per point (variables above); a gridded model key (drive) is a coordinate
+    ds.attrs.update({k: first.attrs[k] for k in keep if k in first.attrs and k not in gdims})
+    # no time in the history: sweep.nc is the same whenever, however and in how many restarts it ran
+    # (only timing_* differ); each point file's history has the time its point ran
     ds.attrs.update(
         title=f"membrane_nb sweep {cfg.name}",
+        history=f"membrane_nb {first.attrs.get('membrane_nb_version', '?')}: sweep {cfg.name}, "
+        f"{len(pts)} grid points run into point-<key>.nc and combined into {SWEEP_FILE}",
         sweep_name=cfg.name,
         sweep_yaml=cfg.text,
         base_scene_yaml=yaml.safe_dump(cfg.base, sort_keys=False, default_flow_style=None),
@@ -161,13 +240,45 @@ def combine(cfg: SweepConfig, out_dir: str | Path) -> xr.Dataset:
 
 
 def _clean_partials(out_dir: Path) -> None:
+    """Remove temporary point files that no process is writing (left by a killed run)."""
     for tmp in out_dir.glob(".point-*.part"):
-        tmp.unlink(missing_ok=True)
+        key = tmp.name[len(".point-") :].split(".nc", 1)[0]
+        with file_lock(_lock_path(out_dir, key), blocking=False) as held:
+            if held:
+                _remove_partials(out_dir, key)
 
 
 def _executor_env(workers: int) -> dict:
     cores = os.cpu_count() or 1
     return {"NUMBA_NUM_THREADS": str(max(1, cores // workers))}
+
+
+def _n_complete(out_dir: Path, pts: list[Point]) -> int:
+    return sum((out_dir / p.filename).exists() for p in pts)
+
+
+def _where(p: Point) -> str:
+    return (
+        "grid point (" + ", ".join(f"{k}={list(v) if isinstance(v, tuple) else v}" for k, v in p.coords.items()) + ")"
+    )
+
+
+def _check_existing(cfg: SweepConfig, out_dir: Path, pts: list[Point], force: bool) -> None:
+    """Refuse to replace the ``sweep.nc`` of a different sweep (another grid or base) without ``force``."""
+    path = out_dir / SWEEP_FILE
+    if force or not path.exists():
+        return
+    try:
+        with xr.open_dataset(path, engine="netcdf4") as old:
+            same = "point_key" in old and sorted(np.asarray(old["point_key"].values).ravel().tolist()) == sorted(
+                p.key for p in pts
+            )
+    except (OSError, ValueError, RuntimeError):
+        same = False
+    if not same:
+        raise FileExistsError(
+            f"{path}: holds a different sweep (other grid points); pass --force to replace it, or use another folder"
+        )
 
 
 def run_sweep(
@@ -178,8 +289,13 @@ def run_sweep(
     scheduler: str | None = None,
     progress: bool = True,
     retries: int = 2,
+    force: bool = False,
 ) -> Path:
     """Run every unfinished point of a sweep and write ``out_dir/sweep.nc``.
+
+    Several sweeps may run into one folder at once (each point is run by one
+    of them, see :func:`run_point`); each waits for the points the others are
+    running before it combines.
 
     Parameters
     ----------
@@ -197,10 +313,21 @@ def run_sweep(
         tqdm bar over points, with ETA.
     retries : int
         dask retries per point (a lost worker's point is rerun).
+    force : bool
+        Replace a ``sweep.nc`` in ``out_dir`` that belongs to a different sweep.
 
     Returns
     -------
     Path of ``sweep.nc``.
+
+    Raises
+    ------
+    FileExistsError
+        ``out_dir/sweep.nc`` belongs to a different sweep and ``force`` is false.
+    DivergenceError
+        A point diverged; the message names the grid point. Like an
+        interruption, it carries ``sweep_note``: how many points are complete
+        and kept for a rerun.
     """
     if workers is not None and scheduler is not None:
         raise SceneError("--workers and --scheduler: give one, not both")
@@ -208,10 +335,11 @@ def run_sweep(
         raise SceneError(f"--workers: must be an integer >= 1, got {workers}")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    if not os.access(out_dir, os.W_OK):
+    if not os.access(out_dir, os.W_OK | os.X_OK):
         raise PermissionError(f"{out_dir}: folder is not writable")
-    _clean_partials(out_dir)
     pts = points(cfg)
+    _check_existing(cfg, out_dir, pts, force)
+    _clean_partials(out_dir)
     pending = [p for p in pts if not _complete(out_dir / p.filename, p.key)]
     bar = None
     if progress:
@@ -222,15 +350,45 @@ def run_sweep(
         if pending and (workers is not None or scheduler is not None):
             _run_dask(pending, out_dir, workers, scheduler, retries, bar)
         else:
-            for p in pending:
-                run_point(p.raw, p.key, str(out_dir))
-                if bar is not None:
-                    bar.update(1)
+            busy = _run_serial(pending, out_dir, bar, wait=False)
+            _run_serial(busy, out_dir, bar, wait=True)  # points another process was running
+    except BaseException as exc:
+        n = _n_complete(out_dir, pts)
+        exc.sweep_note = (
+            f"{n} of {len(pts)} points are complete in {out_dir} and kept; rerun the same command to resume"
+        )
+        raise
     finally:
         if bar is not None:
             bar.close()
-    ds = combine(cfg, out_dir)
-    return write_netcdf(ds, out_dir / SWEEP_FILE, force=True)
+    with file_lock(out_dir / LOCK_FILE):
+        _check_existing(cfg, out_dir, pts, force)  # a different sweep may have finished meanwhile
+        ds = combine(cfg, out_dir)
+        return write_netcdf(ds, out_dir / SWEEP_FILE, force=True)
+
+
+def _run_serial(pending: list[Point], out_dir: Path, bar, wait: bool) -> list[Point]:
+    busy = []
+    for p in pending:
+        try:
+            status = run_point(p.raw, p.key, str(out_dir), wait=wait)["status"]
+        except DivergenceError as exc:
+            raise type(exc)(f"{_where(p)}: {exc}") from None
+        if status == "busy":
+            busy.append(p)
+        elif bar is not None:
+            bar.update(1)
+    return busy
+
+
+def _connect(scheduler: str):
+    from dask.distributed import Client
+
+    try:
+        return Client(scheduler, timeout=CONNECT_TIMEOUT_S)
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise SceneError(f"--scheduler: cannot connect to {scheduler} ({reason[:100]})") from None
 
 
 def _run_dask(pending: list[Point], out_dir: Path, workers, scheduler, retries, bar) -> None:
@@ -238,23 +396,42 @@ def _run_dask(pending: list[Point], out_dir: Path, workers, scheduler, retries, 
 
     cluster = None
     if scheduler is not None:
-        client = Client(scheduler)
+        client = _connect(scheduler)
     else:
         cluster = LocalCluster(
             n_workers=workers, threads_per_worker=1, processes=True, env=_executor_env(workers), dashboard_address=None
         )
         client = Client(cluster)
     try:
-        futures = [
-            client.submit(
-                run_point, p.raw, p.key, str(out_dir.resolve()), key=f"point-{p.key}", retries=retries, pure=False
-            )
-            for p in pending
-        ]
-        for fut in as_completed(futures):
-            fut.result()
-            if bar is not None:
-                bar.update(1)
+        todo, wait = pending, False
+        while todo:
+            futures = {
+                client.submit(
+                    run_point,
+                    p.raw,
+                    p.key,
+                    str(out_dir.resolve()),
+                    wait,
+                    key=f"point-{p.key}-{int(wait)}",
+                    retries=retries,
+                    pure=False,
+                ): p
+                for p in todo
+            }
+            busy = []
+            for fut in as_completed(futures):
+                p = futures[fut]
+                try:
+                    status = fut.result()["status"]
+                except DivergenceError as exc:
+                    for other in futures:
+                        other.cancel()
+                    raise type(exc)(f"{_where(p)}: {exc}") from None
+                if status == "busy":
+                    busy.append(p)
+                elif bar is not None:
+                    bar.update(1)
+            todo, wait = busy, True
     finally:
         client.close()
         if cluster is not None:
