@@ -1,4 +1,4 @@
-# A 2 x 2 x 2 x 2 sweep on a small lattice: finishes in about a minute on 2 cores.
+# A 2 x 2 x 2 x 2 sweep on a small lattice: on 2 cores 33-43 s cold (mostly Numba compilation), 5 s warm.
 scene: fig3-heterogeneous
 set:
   model.N: 24

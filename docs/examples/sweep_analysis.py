@@ -36,49 +36,73 @@ ds = xr.open_dataset(path)
 print(ds)
 
 # %% [markdown]
-# The grid axes come first. `kappa` ranges are the dimension `kappa_range`, labelled
-# by the coordinates `kappa_min` and `kappa_max`; select by label with `.sel`.
+# The grid axes come first; `ds.attrs["grid_dims"]` names them in order. A `kappa` grid is the
+# dimension `kappa_range`, labelled by the coordinates `kappa_min` and `kappa_max`; the other
+# grid keys keep their names. Select by label with `.sel`, by position with `.isel`.
 
 # %%
-print({d: ds.sizes[d] for d in ds.attrs["grid_dims"].split()})
-hetero = ds.where(ds.kappa_max > ds.kappa_min, drop=True)
-point = ds.sel(xi=ds.xi[0], sigma=ds.sigma[-1], epsilon=ds.epsilon[0]).isel(kappa_range=-1)
-print("kappa range of the selected point:", float(point.kappa_min), float(point.kappa_max))
+grid = ds.attrs["grid_dims"].split()
+print("grid:", {d: ds.sizes[d] for d in grid})
+if "kappa_range" in grid:
+    hetero = ds.where(ds.kappa_max > ds.kappa_min, drop=True)
+    print("heterogeneous stiffness ranges:", hetero.sizes.get("kappa_range", 0), "of", ds.sizes["kappa_range"])
+
+# One point of the grid: the widest stiffness range and the largest sigma, the first value of any other axis.
+last = ("kappa_range", "sigma")
+point = ds.isel({d: -1 if d in last else 0 for d in grid})
+print("selected point:", {d: point[d].item() for d in grid if d != "kappa_range"})
+if "kappa_min" in point.coords:
+    print("kappa range of the selected point:", float(point.kappa_min), float(point.kappa_max))
 
 # %% [markdown]
 # Phi(t): mean and standard error over realizations, and the power-law fit at every point.
 
 # %%
-Phi = mean_sem(point["Phi"])
-fig, ax = plt.subplots(figsize=(4, 3))
-t = point["t_order_parameter"]
-ax.errorbar(t, Phi["mean"], yerr=Phi["sem"], marker="o", ms=3)
-ax.set_xlabel("t [t0]")
-ax.set_ylabel("Phi")
-fig.tight_layout()
-fig.savefig(figures / "sweep_Phi.png", dpi=100)
-fits = fit_Phi(ds)
-print(fits["exponent"])
+if "Phi" in ds:
+    Phi = mean_sem(point["Phi"])
+    fig, ax = plt.subplots(figsize=(4, 3))
+    t = point["t_order_parameter"]
+    ax.errorbar(t, Phi["mean"], yerr=Phi["sem"], marker="o", ms=3)
+    ax.set_xlabel("t [t0]")
+    ax.set_ylabel("Phi")
+    fig.tight_layout()
+    fig.savefig(figures / "sweep_Phi.png", dpi=100)
+    fits = fit_Phi(ds)
+    print(fits["exponent"])
+else:
+    print("no Phi in this sweep (observe.order_parameter is off): skipping the Phi(t) plot")
 
 # %% [markdown]
-# Traction statistics per layer against the stiffness range.
+# Traction statistics of the last layer against one grid axis (epsilon where the grid has it),
+# one line per stiffness range, averaged over the other grid axes.
 
 # %%
-if "traction" in ds:
+x_dim = "epsilon" if "epsilon" in grid else next((d for d in grid if d != "kappa_range"), None)
+if x_dim is None and "kappa_range" in grid:
+    x_dim = "kappa_range"
+if "traction" not in ds:
+    print("no traction in this sweep (observe.traction is off): skipping the traction plot")
+elif x_dim is None:
+    print("the sweep has no grid axis to plot the traction against: skipping the traction plot")
+else:
     m = traction_moments(ds)
-    kurt = m["excess_kurtosis"].sel(component="x").isel(t_traction=-1)
+    kurt = m["excess_kurtosis"].sel(component="x").isel(t_traction=-1, layer=-1)
+    line_dim = "kappa_range" if "kappa_range" in grid and x_dim != "kappa_range" else None
+    kurt = kurt.mean([d for d in grid if d not in (x_dim, line_dim)])
+    if x_dim == "kappa_range":
+        x, xlabel = ds.kappa_max - ds.kappa_min, "kappa_max - kappa_min"
+    else:
+        x, xlabel = ds[x_dim], f"{x_dim} [{ds[x_dim].attrs.get('model_units', ds[x_dim].attrs.get('units', '1'))}]"
     fig, ax = plt.subplots(figsize=(4, 3))
-    for i in range(ds.sizes["kappa_range"]):
-        label = f"kappa {float(ds.kappa_min[i]):g}-{float(ds.kappa_max[i]):g}"
-        ax.plot(
-            ds.epsilon,
-            kurt.isel(kappa_range=i, layer=-1).mean([d for d in ("xi", "sigma") if d in kurt.dims]),
-            marker="s",
-            label=label,
-        )
-    ax.set_xlabel("epsilon [a0]")
-    ax.set_ylabel("excess kurtosis of T_X")
-    ax.legend()
+    if line_dim is None:
+        ax.plot(x, kurt, marker="s")
+    else:
+        for i in range(ds.sizes[line_dim]):
+            label = f"kappa {float(ds.kappa_min[i]):g}-{float(ds.kappa_max[i]):g}"
+            ax.plot(x, kurt.isel({line_dim: i}), marker="s", label=label)
+        ax.legend()
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(f"excess kurtosis of T_X, layer {int(kurt.layer)}")
     fig.tight_layout()
     fig.savefig(figures / "sweep_traction_kurtosis.png", dpi=100)
 ds.close()
