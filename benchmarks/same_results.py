@@ -36,7 +36,9 @@ print(membrane_nb.__file__)
 
 def _run(tree: Path, scene: str, out: Path) -> None:
     env = {**os.environ, "PYTHONPATH": str(tree), "NUMBA_CACHE_DIR": str(out.parent / f".cache-{tree.name}")}
-    p = subprocess.run([sys.executable, "-c", RUNNER, scene, str(out)], env=env, capture_output=True, text=True)
+    cmd = [sys.executable, "-c", RUNNER, scene, str(out)]
+    # cwd outside the checkout: "" comes first on sys.path and would shadow PYTHONPATH's package
+    p = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=out.parent)
     if p.returncode != 0:
         raise SystemExit(f"{scene} failed with the package in {tree}:\n{p.stderr}")
     if not p.stdout.strip().startswith(str(tree)):
@@ -56,6 +58,8 @@ def compare(a: Path, b: Path) -> tuple[list[str], list[str]]:
                 values.append(f"{n}: only in {'new' if n in x.variables else 'old'}")
                 continue
             u, v = x[n].values, y[n].values
+            if u.dtype.kind in "OUS" and v.dtype.kind in "OUS":  # labels: netCDF string or char array
+                u, v = u.astype(str), v.astype(str)
             if u.shape != v.shape or u.dtype.kind != v.dtype.kind:
                 values.append(f"{n}: shape/dtype {u.shape} {u.dtype} vs {v.shape} {v.dtype}")
             elif u.dtype.kind in "fc" and not np.array_equal(u.view(np.uint8), v.view(np.uint8)):

@@ -3,6 +3,7 @@
 Every bad input is one line on standard error, the documented exit status, and nothing written.
 """
 
+import errno
 import os
 from pathlib import Path
 
@@ -180,10 +181,10 @@ def test_set_errors_say_what_is_wrong(scene, capsys, assignment, fragment):
 
 
 def test_long_values_are_cut_in_messages(scene, capsys):
-    times = ", ".join(str(i) for i in range(20000))
-    code, err = _main(capsys, "run", scene, "--set", f"observe.order_parameter.times=[{times}, x]")
+    values = ", ".join(str(i / 10) for i in range(20000))  # about 130 KB, echoed whole before
+    code, err = _main(capsys, "run", scene, "--set", f"model.kappa=[{values}]")
     assert code == 2
-    _one_line(err, "expected a number")
+    _one_line(err, "model.kappa: expected a number or [kappa_min, kappa_max], got [0.0, 0.1")
     assert len(err[0]) < 300
 
 
@@ -362,17 +363,27 @@ def test_unreachable_scheduler_is_named_as_such(tmp_path, capsys):
 
 
 def test_a_read_only_folder_is_exit_2_for_run_and_sweep(tmp_path, capsys, monkeypatch):
+    # a read-only file system (EROFS: root cannot write there either), simulated: os.access says no
+    # and creating anything inside fails the way the kernel would
     (tmp_path / "base.yaml").write_text(TINY)
     sweep = tmp_path / "sw.yaml"
     sweep.write_text(SWEEP)
     ro = tmp_path / "ro"
     ro.mkdir()
-    real = os.access
-    monkeypatch.setattr(os, "access", lambda p, mode, **kw: False if Path(p) == ro else real(p, mode, **kw))
+    real_access, real_mkdir = os.access, Path.mkdir
+
+    def mkdir(self, *args, **kwargs):
+        if ro in self.parents:
+            raise OSError(errno.EROFS, "Read-only file system", str(self))
+        return real_mkdir(self, *args, **kwargs)
+
+    monkeypatch.setattr(os, "access", lambda p, mode, **kw: False if Path(p) == ro else real_access(p, mode, **kw))
+    monkeypatch.setattr(Path, "mkdir", mkdir)
     code, err = _main(capsys, "run", tmp_path / "base.yaml", "-o", ro / "r.nc")
     assert code == 2
     _one_line(err, "not writable")
-    code, err = _main(capsys, "sweep", sweep, "-o", ro, "--no-progress")
-    assert code == 2
-    _one_line(err, "not writable")
+    for out in (ro, ro / "sub"):
+        code, err = _main(capsys, "sweep", sweep, "-o", out, "--no-progress")
+        assert code == 2
+        _one_line(err, "not writable")
     assert list(ro.iterdir()) == []

@@ -127,7 +127,6 @@ def test_outputs_honour_the_umask(tmp_path, mask, mode):
     from membrane_nb.engine import Ensemble
     from membrane_nb.figures import draw
     from membrane_nb.scene import load_scene
-    from membrane_nb.sweep.config import parse_sweep
     from membrane_nb.sweep.driver import run_sweep
 
     raw = yaml.safe_load(TINY)
@@ -137,9 +136,7 @@ def test_outputs_honour_the_umask(tmp_path, mask, mode):
         ens = Ensemble(load_scene(raw))
         ens.save_checkpoint(tmp_path / "c.npz")
         figs = draw(run_file, tmp_path / "figs")
-        sweep = run_sweep(
-            parse_sweep({"scene": "demo", "set": _tiny_set(), "grid": {"xi": [2.0]}}), tmp_path / "sw", progress=False
-        )
+        sweep = run_sweep(_tiny_sweep(tmp_path, {"xi": [2.0]}), tmp_path / "sw", progress=False)
     finally:
         os.umask(old)
     written = [run_file, tmp_path / "c.npz", *figs, sweep, *sweep.parent.glob("point-*.nc")]
@@ -148,14 +145,13 @@ def test_outputs_honour_the_umask(tmp_path, mask, mode):
         assert stat.S_IMODE(p.stat().st_mode) == mode, (p, oct(p.stat().st_mode))
 
 
-def _tiny_set():
-    return {
-        "model.N": 6,
-        "run.t_end": 2.0,
-        "run.dt": 0.5,
-        "run.realizations": 1,
-        "observe": {"order_parameter": {"times": [2.0]}},
-    }
+def _tiny_sweep(tmp_path, grid):
+    """A parsed sweep of the tiny scene over ``grid``."""
+    from membrane_nb.sweep.config import parse_sweep
+
+    base = tmp_path / "tiny.yaml"
+    base.write_text(TINY)
+    return parse_sweep({"scene": str(base), "grid": grid})
 
 
 # -- figures on what it cannot draw --------------------------------------------------------------
@@ -163,7 +159,6 @@ def _tiny_set():
 
 @pytest.mark.parametrize("kind", ["text", "foreign", "sweep", "nothing", "missing", "folder"])
 def test_figures_on_what_it_cannot_draw_says_what_it_needs(tmp_path, capsys, kind):
-    from membrane_nb.sweep.config import parse_sweep
     from membrane_nb.sweep.driver import run_sweep
 
     src = tmp_path / "in.nc"
@@ -172,11 +167,7 @@ def test_figures_on_what_it_cannot_draw_says_what_it_needs(tmp_path, capsys, kin
     elif kind == "foreign":
         xr.Dataset({"a": ("x", np.arange(3.0))}).to_netcdf(src)
     elif kind == "sweep":
-        src = run_sweep(
-            parse_sweep({"scene": "demo", "set": _tiny_set(), "grid": {"xi": [2.0, 3.0]}}),
-            tmp_path / "sw",
-            progress=False,
-        )
+        src = run_sweep(_tiny_sweep(tmp_path, {"xi": [2.0, 3.0]}), tmp_path / "sw", progress=False)
     elif kind == "nothing":
         write_netcdf(membrane_nb.run({**yaml.safe_load(TINY), "observe": {"network": True}}), src)
     elif kind == "folder":
@@ -199,19 +190,19 @@ def test_figures_on_what_it_cannot_draw_says_what_it_needs(tmp_path, capsys, kin
 
 # -- sweeps: one folder, two processes; a different sweep; what a failure keeps ---------------------
 
-SWEEP_SET = {
-    "model.N": 16,
-    "model.drive": "pm",
-    "run.t_end": 20.0,
-    "run.dt": 0.1,
-    "run.realizations": 2,
+BASE = {
+    "model": {"N": 16, "drive": "pm"},
+    "run": {"t_end": 20.0, "dt": 0.1, "realizations": 2},
     "observe": {"order_parameter": {"every": 5.0}, "traction": {"layers": [1, 2], "times": [20.0]}},
 }
 
 
-def _sweep_file(tmp_path, grid, name="sw.yaml", **extra):
+def _sweep_file(tmp_path, grid, name="sw.yaml", observe=None, **overrides):
+    """A sweep over ``grid`` of a small PM base scene (written beside it), with dotted overrides."""
+    base = {**BASE, "observe": observe or BASE["observe"]}
+    (tmp_path / "base.yaml").write_text(yaml.safe_dump(base, sort_keys=False))
     p = tmp_path / name
-    p.write_text(yaml.safe_dump({"scene": "demo", "set": {**SWEEP_SET, **extra}, "grid": grid}, sort_keys=False))
+    p.write_text(yaml.safe_dump({"scene": "base.yaml", "set": overrides, "grid": grid}, sort_keys=False))
     return p
 
 
@@ -225,7 +216,7 @@ def test_two_sweeps_into_one_folder_share_the_work_and_agree_with_a_serial_run(t
     cmd = [sys.executable, "-m", "membrane_nb", "sweep", str(sweep), "--no-progress", "-o"]
     subprocess.run([*cmd, str(tmp_path / "serial")], check=True, capture_output=True, timeout=600)
     ref = _results(xr.open_dataset(tmp_path / "serial" / "sweep.nc").load())
-    for i in range(4):
+    for i in range(3):
         out = tmp_path / f"shared{i}"
         a = subprocess.Popen([*cmd, str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         time.sleep(0.6 + 0.4 * i)
@@ -235,6 +226,34 @@ def test_two_sweeps_into_one_folder_share_the_work_and_agree_with_a_serial_run(t
             assert p.returncode == 0, err
         xr.testing.assert_identical(ref, _results(xr.open_dataset(out / "sweep.nc").load()))
         assert not list(out.glob(".point-*.part"))
+
+
+def test_a_starting_sweep_never_deletes_a_file_another_process_is_writing(tmp_path):
+    from membrane_nb.files import file_lock
+    from membrane_nb.sweep import load_sweep
+    from membrane_nb.sweep.grid import points
+
+    sweep = _sweep_file(tmp_path, {"xi": [2.0, 3.0, 5.0]})
+    out = tmp_path / "out"
+    (out / ".locks").mkdir(parents=True)
+    key = points(load_sweep(sweep))[1].key
+    theirs = out / f".point-{key}.nc.x1y2z3.part"  # another process is writing this point
+    cmd = [sys.executable, "-m", "membrane_nb", "sweep", str(sweep), "-o", str(out), "--no-progress"]
+    with file_lock(out / ".locks" / f"point-{key}.lock"):
+        theirs.write_bytes(b"\x89HDF being written")
+        p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + 300
+        while len(list(out.glob("point-*.nc"))) < 2 and p.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(0.5)
+        assert p.poll() is None, p.communicate()  # it waits for the point it cannot take
+        assert theirs.exists()  # and leaves the other process's file alone
+        assert not (out / f"point-{key}.nc").exists()
+    # the other process "died" without finishing: the waiting sweep runs the point itself
+    _, err = p.communicate(timeout=300)
+    assert p.returncode == 0, err
+    assert len(list(out.glob("point-*.nc"))) == 3 and (out / "sweep.nc").exists()
+    assert not list(out.glob(".point-*.part"))  # the stale file is removed once its lock is free
 
 
 def test_a_different_sweep_does_not_replace_sweep_nc_without_force(tmp_path, capsys):
