@@ -10,7 +10,7 @@ import xarray as xr
 
 from .engine import Ensemble
 from .io import to_dataset
-from .params import Scene
+from .params import Scene, SceneError
 from .scene import DEFAULT_SCENE, load_scene, require_observables
 
 
@@ -69,6 +69,9 @@ def run(
     (3, 3)
     """
     merged = dict(overrides or {})
+    both = sorted(set(merged) & set(params))
+    if both:
+        raise SceneError(f"{both[0]}: set twice (in overrides and as a keyword); set it once")
     merged.update(params)
     sc = require_observables(load_scene(scene, merged))
     return to_dataset(Ensemble(sc).run(progress=progress), include_timing=include_timing)

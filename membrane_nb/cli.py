@@ -15,6 +15,7 @@ import signal
 import sys
 import threading
 import time
+from pathlib import Path
 
 EXIT_WRITE, EXIT_INPUT, EXIT_DIVERGED = 1, 2, 3
 
@@ -27,27 +28,33 @@ class Terminated(KeyboardInterrupt):
         self.signum = signum
 
 
+_SIGNALS = [signal.SIGINT, signal.SIGTERM] + ([signal.SIGHUP] if hasattr(signal, "SIGHUP") else [])
+
+
+def _handler(signum, frame):
+    from .files import interrupt_or_defer
+
+    # during a file write the interruption waits for the write to end (files.atomic_write)
+    interrupt_or_defer(KeyboardInterrupt() if signum == signal.SIGINT else Terminated(signum))
+
+
 @contextlib.contextmanager
-def _signals_as_interrupts():
-    """Turn SIGTERM and SIGHUP into :class:`Terminated` while the block runs (main thread only)."""
+def _signals_as_interrupts(restore: bool):
+    """Turn SIGINT, SIGTERM and SIGHUP into interruptions while the block runs (main thread only).
+
+    ``restore`` puts the previous handlers back afterwards (for ``main`` called from Python);
+    the command line instead ignores these signals once the command has finished, so that the
+    interpreter's shutdown is not cut short by a kill that comes after the work is done.
+    """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    fired = []
-
-    def handler(signum, frame):
-        if fired:  # a second signal while cleaning up: let the clean-up finish
-            return
-        fired.append(signum)
-        raise Terminated(signum)
-
-    sigs = [signal.SIGTERM] + ([signal.SIGHUP] if hasattr(signal, "SIGHUP") else [])
-    old = {s: signal.signal(s, handler) for s in sigs}
+    old = {s: signal.signal(s, _handler) for s in _SIGNALS}
     try:
         yield
     finally:
         for s, h in old.items():
-            signal.signal(s, h)
+            signal.signal(s, h if restore else signal.SIG_IGN)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -110,12 +117,16 @@ def _run(args) -> int:
 
 
 def _sweep(args) -> int:
-    from .files import check_output_folder
+    from .files import check_output_file, check_output_folder
     from .sweep import load_sweep, run_sweep
+    from .sweep.driver import SWEEP_FILE
 
     cfg = load_sweep(args.sweep)
     out = args.output if args.output is not None else cfg.name
-    check_output_folder(out, inputs=[args.sweep, *cfg.inputs], what="-o")
+    inputs = [args.sweep, *cfg.inputs]
+    check_output_folder(out, inputs=inputs, what="-o")
+    if Path(out).is_dir():  # its sweep.nc is replaced at the end: never when it is an input
+        check_output_file(Path(out) / SWEEP_FILE, force=True, inputs=inputs, what="-o", example=SWEEP_FILE)
     t0 = time.perf_counter()
     path = run_sweep(
         cfg, out, workers=args.workers, scheduler=args.scheduler, progress=not args.no_progress, force=args.force
@@ -175,35 +186,39 @@ def _kept(exc: BaseException) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``membrane-nb`` and ``python -m membrane_nb``; returns the exit status."""
-    from .engine import DivergenceError
-    from .files import WriteError
-    from .params import SceneError
-
     args = _parser().parse_args(argv)
     commands = {"run": _run, "sweep": _sweep, "bench": _bench, "figures": _figures}
     try:
-        with _signals_as_interrupts():
-            if args.command in commands:
-                return commands[args.command](args)
-            return _scenes()
-    except SceneError as exc:
-        _error(f"{exc.where}: {exc}" if exc.where else str(exc))
-        return EXIT_INPUT
-    except DivergenceError as exc:
-        _error(f"{exc}{_kept(exc)}")
-        return EXIT_DIVERGED
-    except WriteError as exc:
-        _error(f"cannot write output {exc.filename}: {exc.strerror}")
-        return EXIT_WRITE
-    except (FileExistsError, FileNotFoundError, PermissionError, IsADirectoryError, NotADirectoryError) as exc:
-        _error(str(exc) if not exc.strerror else f"{exc.filename or ''}: {exc.strerror}".lstrip(": "))
-        return EXIT_INPUT
-    except OSError as exc:  # e.g. a full disk while writing: the atomic write left no partial file
-        _error(f"cannot write output: {exc.strerror or exc}")
-        return EXIT_WRITE
-    except MemoryError:
-        _error("out of memory; reduce model.N, run.realizations or the observation times")
-        return EXIT_INPUT
+        with _signals_as_interrupts(restore=argv is not None):
+            from .engine import DivergenceError
+            from .files import OutputPathError, WriteError
+            from .params import SceneError
+
+            try:
+                if args.command in commands:
+                    return commands[args.command](args)
+                return _scenes()
+            except SceneError as exc:
+                _error(f"{exc.where}: {exc}" if exc.where else str(exc))
+                return EXIT_INPUT
+            except OutputPathError as exc:
+                _error(str(exc))
+                return EXIT_INPUT
+            except DivergenceError as exc:
+                _error(f"{exc}{_kept(exc)}")
+                return EXIT_DIVERGED
+            except WriteError as exc:
+                _error(f"cannot write output {exc.filename}: {exc.strerror}")
+                return EXIT_WRITE
+            except (FileExistsError, FileNotFoundError, PermissionError, IsADirectoryError, NotADirectoryError) as exc:
+                _error(str(exc) if not exc.strerror else f"{exc.filename or ''}: {exc.strerror}".lstrip(": "))
+                return EXIT_INPUT
+            except OSError as exc:  # e.g. a full disk while writing: the atomic write left no partial file
+                _error(f"cannot write output: {exc.strerror or exc}")
+                return EXIT_WRITE
+            except MemoryError:
+                _error("out of memory; reduce model.N, run.realizations or the observation times")
+                return EXIT_INPUT
     except KeyboardInterrupt as exc:
         signum = exc.signum if isinstance(exc, Terminated) else signal.SIGINT
         what = "interrupted" if signum == signal.SIGINT else f"terminated by {signal.Signals(signum).name}"

@@ -211,8 +211,8 @@ def draw(path: str | Path, out_dir: str | Path) -> list[Path]:
     FileExistsError
         ``out_dir`` is ``path`` itself or an existing file.
     """
+    check_output_folder(out_dir, inputs=[path], what="-o")  # before Path(): Path("") would be "."
     path, out_dir = Path(path), Path(out_dir)
-    check_output_folder(out_dir, inputs=[path], what="-o")
     ds = _open(path)
     plt = _plt()
     figs = {}

@@ -30,6 +30,40 @@ class WriteError(OSError):
     """An output could not be written; nothing partial was left behind."""
 
 
+class OutputPathError(ValueError):
+    """An output path that cannot be used: empty, not valid UTF-8, or naming a folder where a file is meant."""
+
+
+# Signals that arrive while a file is written are held until the write ends: an exception raised
+# inside the netCDF library's write (which holds xarray's lock) would leave that lock taken and the
+# process hung in the clean-up. The command line's handlers call `interrupt_or_defer`.
+_writing = 0
+_pending: list[BaseException] = []
+
+
+def interrupt_or_defer(exc: BaseException) -> None:
+    """Raise ``exc`` now, or, during :func:`atomic_write`'s write, when the write ends."""
+    if _writing:
+        if not _pending:
+            _pending.append(exc)
+        return
+    raise exc
+
+
+@contextlib.contextmanager
+def _signals_held() -> Iterator[None]:
+    global _writing
+    _writing += 1
+    try:
+        yield
+    finally:
+        _writing -= 1
+    if not _writing and _pending:
+        exc = _pending.pop()
+        _pending.clear()
+        raise exc
+
+
 def current_umask() -> int:
     """The process's umask, read without changing it where the system allows (Linux)."""
     try:
@@ -56,7 +90,9 @@ def atomic_write(path: str | Path) -> Iterator[Path]:
     The temporary file is ``.NAME.XXXXXXXX.part`` in the target's folder (same
     file system, so the rename is atomic). It gets mode ``0o666 & ~umask``. On
     any exception, ``KeyboardInterrupt`` and the package's signal exits
-    included, it is removed and the exception goes on. A ``RuntimeError`` of
+    included, it is removed and the exception goes on. An interruption that
+    the command line's signal handlers raise during the block is held until
+    the block ends (then the file is removed, not renamed). A ``RuntimeError`` of
     the netCDF or HDF5 library (what a full disk raises there) becomes a
     :class:`WriteError`.
 
@@ -72,7 +108,8 @@ def atomic_write(path: str | Path) -> Iterator[Path]:
     tmp = Path(name)
     try:
         os.chmod(tmp, 0o666 & ~current_umask())
-        yield tmp
+        with _signals_held():  # a signal here takes effect when the write ends, before the rename
+            yield tmp
         os.replace(tmp, path)
     except RuntimeError as exc:
         tmp.unlink(missing_ok=True)
@@ -101,6 +138,13 @@ def _refuse_inputs(path: Path, inputs: Iterable[str | Path], what: str) -> None:
             raise FileExistsError(f"{what} {path}: is the input file {src}; give another output name")
 
 
+def _utf8(text: str, what: str) -> None:
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        raise OutputPathError(f"{what} {text!a}: the name is not valid UTF-8; give another name") from None
+
+
 def _writable_folder(folder: Path, what: str, path: Path) -> None:
     if not folder.is_dir():
         raise FileNotFoundError(f"{what} {path}: folder {folder} does not exist")
@@ -109,7 +153,12 @@ def _writable_folder(folder: Path, what: str, path: Path) -> None:
 
 
 def check_output_file(
-    path: str | Path, *, force: bool = False, inputs: Iterable[str | Path] = (), what: str = "output"
+    path: str | Path,
+    *,
+    force: bool = False,
+    inputs: Iterable[str | Path] = (),
+    what: str = "output",
+    example: str = "run.nc",
 ) -> Path:
     """Check, before a run, that ``path`` can be written as a file.
 
@@ -118,20 +167,23 @@ def check_output_file(
     FileExistsError
         ``path`` is one of ``inputs`` (whatever ``force`` says), or exists and
         ``force`` is false.
+    OutputPathError
+        ``path`` is empty, not valid UTF-8 or ends with a separator.
     IsADirectoryError
-        ``path`` is empty, ends with a separator or names a folder.
+        ``path`` names a folder.
     FileNotFoundError, PermissionError
         Its folder is missing or not writable.
     """
     text = str(path)
     if not text:
-        raise IsADirectoryError(f"{what}: empty path; give a file name such as run.nc")
+        raise OutputPathError(f"{what}: empty path; give a file name such as {example}")
+    _utf8(text, what)
     if text.endswith(("/", os.sep)):
-        raise IsADirectoryError(f"{what} {text}: names a folder; give a file name such as {text}run.nc")
+        raise OutputPathError(f"{what} {text}: names a folder; give a file name such as {text}{example}")
     path = Path(text)
     _refuse_inputs(path, inputs, what)
     if path.is_dir():
-        raise IsADirectoryError(f"{what} {path}: is a folder; give a file name such as {path / 'run.nc'}")
+        raise IsADirectoryError(f"{what} {path}: is a folder; give a file name such as {path / example}")
     if path.exists() and not force:
         raise FileExistsError(f"{what} {path}: exists; pass --force to overwrite it")
     _writable_folder(path.parent, what, path)
@@ -145,12 +197,15 @@ def check_output_folder(path: str | Path, *, inputs: Iterable[str | Path] = (), 
     ------
     FileExistsError
         ``path`` is one of ``inputs`` or an existing file that is not a folder.
+    OutputPathError
+        ``path`` is empty or not valid UTF-8.
     FileNotFoundError, PermissionError
         Neither it nor its nearest existing parent is a writable folder.
     """
     text = str(path)
     if not text:
-        raise IsADirectoryError(f"{what}: empty path; give a folder name")
+        raise OutputPathError(f"{what}: empty path; give a folder name")
+    _utf8(text, what)
     path = Path(text)
     _refuse_inputs(path, inputs, what)
     if path.exists():

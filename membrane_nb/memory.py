@@ -42,7 +42,7 @@ def estimate(scene: Scene) -> dict[str, float]:
     isz = 4 if r.precision == "float32" else 8
     f64 = 8
     state = R * 2 * C * f64 + (R * 2 * C * isz if isz != f64 else 0)
-    bonds = 0.0
+    bonds = 0
     if not m.homogeneous:
         bonds += R * B * f64 + (R * B * isz if isz != f64 else 0)
     if m.epsilon > 0:
@@ -55,7 +55,7 @@ def estimate(scene: Scene) -> dict[str, float]:
     scratch = threads * per_thread + R * 2 * C * (isz + 3 * f64)
     if o.velocity == "piv":
         scratch += 2 * R * 2 * C * f64  # start states waiting for their end step
-    rec = 0.0
+    rec = 0
     if o.row_velocity is not None:
         rec += len(o.row_velocity.times) * R * N * f64
     if o.order_parameter is not None:
@@ -69,7 +69,11 @@ def estimate(scene: Scene) -> dict[str, float]:
     if o.network:
         rec += 2 * R * B * f64 + R * C * 2 * f64 + 2 * B * f64
     records = 2 * rec
-    parts = {"state": float(state), "bonds": float(bonds), "scratch": float(scratch), "records": float(records)}
+
+    def big(x) -> float:  # Python ints of any size: beyond 1e300 bytes is infinitely too much anyway
+        return float(min(x, 10**300))
+
+    parts = {"state": big(state), "bonds": big(bonds), "scratch": big(scratch), "records": big(records)}
     parts["total"] = sum(parts.values())
     return parts
 

@@ -18,6 +18,11 @@ PRECISIONS = ("float64", "float32")
 VELOCITIES = ("drift", "piv")
 
 
+MAX_TIMES = 10**6  # observation times of one observable
+MAX_N = 2**31 - 1  # lattice size; far beyond any machine's memory, but a bound the index types hold
+MAX_MAGNITUDE = 1e100  # no parameter beyond this: larger ones overflow the float64 arithmetic
+
+
 class SceneError(ValueError):
     """A scene (or sweep) that cannot be run; the message is one line naming the key.
 
@@ -64,7 +69,11 @@ class ModelParams:
     far_edge: str = field(default="free", metadata=_meta("", "free or fixed (row N-1 clamped)"))
 
     def __post_init__(self) -> None:
-        _require(isinstance(self.N, int) and self.N >= 2, "model.N", f"must be an integer >= 2, got {short(self.N)}")
+        _require(
+            isinstance(self.N, int) and 2 <= self.N <= MAX_N,
+            "model.N",
+            f"must be an integer in [2, 2**31 - 1], got {short(self.N)}",
+        )
         for key in ("a0", "c0", "xi"):
             v = getattr(self, key)
             _require(math.isfinite(v) and v > 0, f"model.{key}", f"must be a finite number > 0, got {short(v)}")
@@ -262,6 +271,9 @@ class Scene:
         for name, spec in o.timed().items():
             key = f"observe.{name}.times"
             _require(len(spec.times) > 0, key, "must list at least one time")
+            _require(
+                len(spec.times) <= MAX_TIMES, key, f"lists {len(spec.times)} times; at most {MAX_TIMES} are allowed"
+            )
             seen: dict[int, float] = {}
             for t in spec.times:
                 _require(0 <= t <= r.t_end, key, f"time {t:g} is outside [0, t_end = {r.t_end:g}]")

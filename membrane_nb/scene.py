@@ -24,6 +24,8 @@ import numpy as np
 import yaml
 
 from .params import (
+    MAX_MAGNITUDE,
+    MAX_TIMES,
     CorrelationSpec,
     ModelParams,
     ObserveParams,
@@ -35,8 +37,6 @@ from .params import (
     TractionSpec,
     short,
 )
-
-MAX_TIMES = 10**6  # observation times of one observable
 
 DEFAULT_SCENE = "demo"
 
@@ -96,13 +96,24 @@ def _number(key: str, v: Any, kind: str) -> float | int:
     if kind == "int":
         if isinstance(v, numbers.Integral):
             return int(v)
-        v = float(v)
+        try:
+            v = float(v)
+        except OverflowError:
+            v = math.inf
         if not (math.isfinite(v) and v == int(v)):
             raise SceneError(f"{key}: expected an integer, got {short(v)}")
         return int(v)
-    v = float(v)
+    try:
+        v = float(v)
+    except OverflowError:
+        v = math.inf
     if not math.isfinite(v):
         raise SceneError(f"{key}: expected a finite number, got {short(v)}")
+    if abs(v) > MAX_MAGNITUDE:
+        raise SceneError(
+            f"{key}: expected a number of magnitude at most {MAX_MAGNITUDE:g} (larger ones overflow the "
+            f"model's float64 arithmetic), got {short(v)}"
+        )
     return v
 
 
@@ -279,7 +290,13 @@ def plain(obj: Any) -> Any:
     if isinstance(obj, np.ndarray):
         return plain(obj.tolist())
     if isinstance(obj, np.generic):
-        return obj.item()
+        obj = obj.item()  # np.longdouble stays a NumPy scalar here: the cases below make it a float
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, numbers.Integral) and not isinstance(obj, int):
+        return int(obj)
+    if isinstance(obj, numbers.Real) and not isinstance(obj, (int, float)):
+        return float(obj)  # np.longdouble, fractions.Fraction, decimal-like reals
     return obj
 
 
@@ -416,11 +433,15 @@ def apply_overrides(raw: dict, overrides: Mapping[str, Any]) -> dict:
     replaces it; a key below a value (``model.N.x``) is an error.
     """
     raw = copy.deepcopy(raw)
+    spelled: dict[str, str] = {}
     for dotted, value in overrides.items():
         value = plain(value)
-        dotted = str(dotted)
+        given = dotted = str(dotted)
         if "." not in dotted and dotted not in SCHEMA:
             dotted = _bare_key(dotted)
+        if dotted in spelled:
+            raise SceneError(f"{dotted}: set twice (as {spelled[dotted]} and as {given[:80]}); set it once")
+        spelled[dotted] = given
         parts = dotted.split(".")
         schema: Any = SCHEMA
         node = raw

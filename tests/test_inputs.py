@@ -281,11 +281,18 @@ def test_files_that_are_not_yaml_text_are_one_line_errors(tmp_path, capsys, kind
 # -- sizes the machine cannot hold ----------------------------------------------------------------
 
 
-@pytest.mark.parametrize("assignment", ["model.N=100000", "model.N=1e20", "run.realizations=1e11"])
-def test_runs_too_large_for_memory_are_refused_before_allocating(scene, capsys, assignment):
+@pytest.mark.parametrize(
+    "assignment,fragments",
+    [
+        ("model.N=100000", ("the run needs about", "is available")),
+        ("run.realizations=1e11", ("the run needs about", "is available")),
+        ("model.N=1e20", ("model.N: must be an integer in [2, 2**31 - 1]",)),
+    ],
+)
+def test_runs_too_large_for_memory_are_refused_before_allocating(scene, capsys, assignment, fragments):
     code, err = _main(capsys, "run", scene, "--set", assignment, "-o", scene.parent / "o.nc")
     assert code == 2
-    _one_line(err, "the run needs about", "is available")
+    _one_line(err, *fragments)
     assert not (scene.parent / "o.nc").exists()
 
 
@@ -387,3 +394,109 @@ def test_a_read_only_folder_is_exit_2_for_run_and_sweep(tmp_path, capsys, monkey
         assert code == 2
         _one_line(err, "not writable")
     assert list(ro.iterdir()) == []
+
+
+# -- found by an independent review ---------------------------------------------------------------
+
+
+@pytest.mark.parametrize("assignment", ["model.N=1e200", f"model.N={10**200}", "model.a0=1e300", "model.c0=1e-300"])
+def test_numbers_that_would_overflow_are_input_errors(scene, capsys, assignment):
+    code, err = _main(capsys, "run", scene, "--set", assignment, "-o", scene.parent / "o.nc", "--force")
+    assert code == 2
+    _one_line(err)
+    assert not (scene.parent / "o.nc").exists()
+
+
+def test_an_output_name_that_is_not_utf8_is_refused_before_the_run(tmp_path, scene, capsys):
+    bad = os.fsdecode(bytes(tmp_path) + b"/\xff.nc")
+    code, err = _main(capsys, "run", scene, *LONG, "-o", bad)
+    assert code == 2
+    _one_line(err, "not valid UTF-8")
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["s.yaml"]
+
+
+def test_sweep_force_never_replaces_its_own_sweep_file(tmp_path, capsys):
+    (tmp_path / "sw").mkdir()
+    (tmp_path / "base.yaml").write_text(TINY)
+    sweep = tmp_path / "sw" / "sweep.nc"  # a sweep file that happens to be named like the output
+    sweep.write_text(f"scene: {tmp_path / 'base.yaml'}\ngrid:\n  xi: [2.0, 5.0]\n")
+    before = sweep.read_bytes()
+    code, err = _main(capsys, "sweep", sweep, "-o", tmp_path / "sw", "--force", "--no-progress")
+    assert code == 2
+    _one_line(err, "is the input file")
+    assert sweep.read_bytes() == before and sorted(x.name for x in (tmp_path / "sw").iterdir()) == ["sweep.nc"]
+
+
+def test_a_failed_scheduler_connection_creates_no_folder(tmp_path, capsys):
+    (tmp_path / "base.yaml").write_text(TINY)
+    sweep = tmp_path / "sw.yaml"
+    sweep.write_text(SWEEP)
+    code, err = _main(capsys, "sweep", sweep, "-o", tmp_path / "zz", "--scheduler", "garbage", "--no-progress")
+    assert code == 2
+    _one_line(err, "--scheduler: cannot connect to garbage")
+    assert not (tmp_path / "zz").exists()
+
+
+def test_a_grid_too_large_is_refused_at_once(tmp_path):
+    (tmp_path / "base.yaml").write_text(TINY)
+    values = "[" + ", ".join(str(1 + i / 100) for i in range(100)) + "]"
+    sweep = tmp_path / "huge.yaml"
+    sweep.write_text(f"scene: base.yaml\ngrid:\n  xi: {values}\n  sigma: {values}\n  delta: [0.01, 0.02, 0.03]\n")
+    with pytest.raises(SceneError, match="grid: has 30000 points"):
+        parse_huge = __import__("membrane_nb.sweep.config", fromlist=["MAX_POINTS"])
+        parse_huge.MAX_POINTS, old = 20_000, parse_huge.MAX_POINTS
+        try:
+            load_sweep(sweep)
+        finally:
+            parse_huge.MAX_POINTS = old
+
+
+def test_grid_values_that_yaml_reads_as_strings_are_numbers(tmp_path):
+    (tmp_path / "base.yaml").write_text(TINY)
+    sweep = tmp_path / "sw.yaml"
+    sweep.write_text("scene: base.yaml\ngrid:\n  xi: [1e-3, 2.0]\n  kappa: [[1e-1, 5e-1]]\n")
+    cfg = load_sweep(sweep)
+    assert cfg.grid == (("xi", (0.001, 2.0)), ("kappa", ((0.1, 0.5),)))
+    (tmp_path / "same.yaml").write_text("scene: base.yaml\ngrid:\n  xi: [0.001, 2.0]\n  kappa: [[0.1, 0.5]]\n")
+    from membrane_nb.sweep.grid import points
+
+    assert [p.key for p in points(cfg)] == [p.key for p in points(load_sweep(tmp_path / "same.yaml"))]
+
+
+def test_explicit_time_lists_have_the_same_limit_as_every():
+    times = (np.arange(1, 1_000_002) * 0.5).tolist()
+    raw = {**TINY_MAPPING, "run": {"t_end": times[-1], "dt": 0.5, "realizations": 1}}
+    with pytest.raises(SceneError, match="lists 1000001 times; at most 1000000"):
+        load_scene(raw, {"observe.order_parameter.times": times})
+
+
+def test_other_real_number_types_are_accepted():
+    from fractions import Fraction
+
+    sc = load_scene(TINY_MAPPING, {"run.t_end": np.longdouble(2), "model.sigma": Fraction(1, 4)})
+    assert sc.run.t_end == 2.0 and sc.model.sigma == 0.25 and "sigma: 0.25" in sc.text
+
+
+def test_one_key_in_two_spellings_is_set_twice(tmp_path):
+    with pytest.raises(SceneError, match=r"model.N: set twice \(as N and as model.N\)"):
+        load_scene(TINY_MAPPING, {"N": 8, "model.N": 9})
+    with pytest.raises(SceneError, match="model.N: set twice"):
+        membrane_nb.run(TINY_MAPPING, {"model.N": 8}, N=9)
+    with pytest.raises(SceneError, match="N: set twice"):
+        membrane_nb.run(TINY_MAPPING, {"N": 8}, N=9)
+    (tmp_path / "base.yaml").write_text(TINY)
+    (tmp_path / "sw.yaml").write_text("scene: base.yaml\nset: {N: 8, model.N: 9}\ngrid:\n  xi: [2.0]\n")
+    with pytest.raises(SceneError, match="model.N: set twice"):
+        load_sweep(tmp_path / "sw.yaml")
+
+
+def test_figures_refuses_an_empty_output_folder_name(tmp_path, capsys, monkeypatch):
+    run_file = tmp_path / "r.nc"
+    membrane_nb.io.write_netcdf(
+        membrane_nb.run({**TINY_MAPPING, "observe": {"row_velocity": {"times": [2]}}}), run_file
+    )
+    monkeypatch.chdir(tmp_path)
+    code, err = _main(capsys, "figures", run_file, "-o", "")
+    assert code == 2
+    _one_line(err, "empty path")
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["r.nc"]

@@ -39,19 +39,20 @@ def _files(folder: Path) -> list[str]:
 
 # -- signals --------------------------------------------------------------------------------------
 
-# runs the CLI in a child process that signals itself from inside the netCDF write, after part of
-# the file is on disk: the "during the write" moment, hit every time
+# runs the CLI in a child process that signals itself from inside the netCDF write, while xarray
+# holds its file lock and part of the file is on disk: the "during the write" moment, hit every time
+# (an interruption raised there used to hang the process in xarray's clean-up)
 DURING_WRITE = textwrap.dedent(
     """
     import os, signal, sys
-    import xarray as xr
-    real = xr.Dataset.to_netcdf
-    def to_netcdf(self, path, *args, **kwargs):
-        with open(path, "wb") as fh:
-            fh.write(b"\\x89HDF partial")
-        os.kill(os.getpid(), getattr(signal, sys.argv[1]))
-        return real(self, path, *args, **kwargs)
-    xr.Dataset.to_netcdf = to_netcdf
+    import netCDF4
+    real = netCDF4.Dataset.createVariable
+    def createVariable(self, *args, **kwargs):
+        if not getattr(createVariable, "fired", False):
+            createVariable.fired = True
+            os.kill(os.getpid(), getattr(signal, sys.argv[1]))
+        return real(self, *args, **kwargs)
+    netCDF4.Dataset.createVariable = createVariable
     from membrane_nb.cli import main
     sys.exit(main(sys.argv[2:]))
     """
@@ -76,7 +77,41 @@ def test_a_signal_during_the_write_stops_cleanly_and_leaves_nothing(tmp_path, si
     assert _files(out_dir) == []
 
 
-@pytest.mark.parametrize("sig,code", [(signal.SIGTERM, 143), (signal.SIGHUP, 129)])
+@pytest.mark.parametrize("sig,code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_signals_at_random_moments_of_a_long_write_never_hang(tmp_path, sig, code):
+    # a 50 MB write (200 snapshots); the signal lands at several moments after the temporary file
+    # appears, inside the netCDF library
+    times = "[" + ",".join(str(i) for i in range(1, 201)) + "]"
+    out_dir = tmp_path / "out"
+    out_dir.mkdir()
+    cmd = [sys.executable, "-m", "membrane_nb", "run", "demo", "--set", "model.N=32", "--set", "run.t_end=200"]
+    cmd += ["--set", f"observe.snapshot.times={times}", "--set", "observe.row_velocity.times=[100]"]
+    cmd += ["-o", str(out_dir / "y.nc")]
+    for delay in (0.1, 0.3, 0.45, 0.6):  # measured: without the fix, 0.4 s and later hung the process
+        for f in out_dir.iterdir():
+            f.unlink()
+        p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + 300
+        while not list(out_dir.glob(".y.nc.*.part")) and p.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.002)
+        time.sleep(delay)
+        p.send_signal(sig)
+        try:
+            _, err = p.communicate(timeout=60)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.communicate()
+            raise AssertionError(f"hung after a signal {delay:.2f} s into the write") from None
+        assert "Traceback" not in err, err
+        if p.returncode == 0:  # the write had ended: the file is complete
+            assert _files(out_dir) == ["y.nc"]
+            xr.open_dataset(out_dir / "y.nc").close()
+        else:
+            assert p.returncode == code, err
+            assert _files(out_dir) == [], err
+
+
+@pytest.mark.parametrize("sig,code", [(signal.SIGTERM, 143), (signal.SIGHUP, 129), (signal.SIGINT, 130)])
 @pytest.mark.parametrize("moment", ["start-up", "run"])
 def test_sigterm_and_sighup_during_start_up_and_run_exit_cleanly(tmp_path, sig, code, moment):
     out_dir = tmp_path / "out"
@@ -91,7 +126,8 @@ def test_sigterm_and_sighup_during_start_up_and_run_exit_cleanly(tmp_path, sig, 
     _, err = p.communicate(timeout=120)
     assert p.returncode == code, err
     assert "Traceback" not in err, err
-    assert err.strip().splitlines()[-1].startswith("membrane-nb: terminated by " + signal.Signals(sig).name)
+    what = "interrupted" if sig == signal.SIGINT else "terminated by " + signal.Signals(sig).name
+    assert err.strip().splitlines() == [f"membrane-nb: {what}; nothing was written"], err
     assert _files(out_dir) == []
 
 

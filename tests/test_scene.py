@@ -42,7 +42,7 @@ def test_yaml_1_1_exponent_strings_are_numbers(tmp_path):
     [
         ({"model.kapa": 1.0}, "model.kapa: unknown key; did you mean 'kappa'?"),
         ({"model.drive": "leader"}, "model.drive: must be one of ldm, pm"),
-        ({"model.N": 1}, "model.N: must be an integer >= 2"),
+        ({"model.N": 1}, "model.N: must be an integer in [2, 2**31 - 1]"),
         ({"model.kappa": [0.8, 0.2]}, "model.kappa"),
         ({"model.epsilon": 0.5}, "model.epsilon"),
         ({"run.dt": 5.0}, "run.dt: 5 exceeds the stability bound c0/(4 kappa_max) = 3.33333"),
@@ -53,7 +53,8 @@ def test_yaml_1_1_exponent_strings_are_numbers(tmp_path):
         ({"run.seed": -3}, "run.seed"),
         ({"model.sigma": "lots"}, "model.sigma: expected a number"),
         # found by the property tests: these used to raise OverflowError / exhaust memory
-        ({"run.t_end": 1e308}, "run.t_end: must be fewer than 2**53 steps of dt = 0.1"),
+        ({"run.t_end": 1e308}, "run.t_end: expected a number of magnitude at most 1e+100"),
+        ({"run.t_end": 1e50}, "run.t_end: must be fewer than 2**53 steps of dt = 0.1"),
         ({"observe.order_parameter.every": 1e-300}, "observe.order_parameter.every: must be at least run.dt = 0.1"),
     ],
 )

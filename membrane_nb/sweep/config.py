@@ -35,6 +35,7 @@ from ..scene import (
 )
 
 _TOP = ("scene", "set", "grid")
+MAX_POINTS = 100_000  # grid points of one sweep (each is checked before anything runs)
 # N changes the shape of every observable; one sweep per N keeps the dataset rectangular
 _NOT_IN_GRID = ("N",)
 
@@ -111,6 +112,8 @@ def parse_sweep(raw: Any, where: str = "sweep", text: str = "") -> SweepConfig:
             raise _err(where, f"grid.{key}", f"unknown model key{hint} (allowed: {', '.join(allowed)})")
         if not isinstance(values, list) or not values:
             raise _err(where, f"grid.{key}", f"expected a non-empty list, got {short(values)}")
+        if SCHEMA["model"][key] in ("int", "float", "kappa"):
+            values = [_yaml11_number(v) for v in values]
         if key == "kappa":
             vals = []
             for v in values:
@@ -127,6 +130,11 @@ def parse_sweep(raw: Any, where: str = "sweep", text: str = "") -> SweepConfig:
                 raise _err(where, f"grid.{key}", f"values must be distinct: {short(same[0])} and {short(v)} are equal")
             seen.append(v)
         axes.append((key, tuple(values)))
+    n_points = 1
+    for _, values in axes:
+        n_points *= len(values)
+    if n_points > MAX_POINTS:
+        raise _err(where, "grid", f"has {n_points} points; at most {MAX_POINTS} are allowed in one sweep")
     cfg = SweepConfig(
         base=base,
         grid=tuple(axes),
@@ -163,6 +171,18 @@ def _base_scene(ref: str, where: str) -> tuple[str, tuple[Path, ...]]:
     if path.suffix in (".yaml", ".yml") or "/" in ref:
         raise _err(where, "scene", f"no such file {path} (a relative path is read from the sweep file's folder)")
     return ref, ()  # read_raw names the built-in scenes and suggests one
+
+
+def _yaml11_number(v):
+    """A grid value that PyYAML 1.1 read as a string (``1e-3``) as the number written; lists element-wise."""
+    if isinstance(v, list):
+        return [_yaml11_number(x) for x in v]
+    if isinstance(v, str):
+        try:
+            return float(v)
+        except ValueError:
+            return v
+    return v
 
 
 def _same_value(a, b) -> bool:

@@ -334,21 +334,27 @@ def run_sweep(
     if workers is not None and workers < 1:
         raise SceneError(f"--workers: must be an integer >= 1, got {workers}")
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    if not os.access(out_dir, os.W_OK | os.X_OK):
-        raise PermissionError(f"{out_dir}: folder is not writable")
     pts = points(cfg)
     _check_existing(cfg, out_dir, pts, force)
-    _clean_partials(out_dir)
-    pending = [p for p in pts if not _complete(out_dir / p.filename, p.key)]
+    client = _connect(scheduler) if scheduler is not None else None  # before anything is created
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        if not os.access(out_dir, os.W_OK | os.X_OK):
+            raise PermissionError(f"{out_dir}: folder is not writable")
+        _clean_partials(out_dir)
+        pending = [p for p in pts if not _complete(out_dir / p.filename, p.key)]
+    except BaseException:
+        if client is not None:
+            client.close()
+        raise
     bar = None
     if progress:
         from tqdm import tqdm
 
         bar = tqdm(total=len(pts), initial=len(pts) - len(pending), unit="point", desc=cfg.name)
     try:
-        if pending and (workers is not None or scheduler is not None):
-            _run_dask(pending, out_dir, workers, scheduler, retries, bar)
+        if workers is not None or client is not None:
+            _run_dask(pending, out_dir, workers, client, retries, bar)
         else:
             busy = _run_serial(pending, out_dir, bar, wait=False)
             _run_serial(busy, out_dir, bar, wait=True)  # points another process was running
@@ -391,17 +397,19 @@ def _connect(scheduler: str):
         raise SceneError(f"--scheduler: cannot connect to {scheduler} ({reason[:100]})") from None
 
 
-def _run_dask(pending: list[Point], out_dir: Path, workers, scheduler, retries, bar) -> None:
+def _run_dask(pending: list[Point], out_dir: Path, workers, client, retries, bar) -> None:
+    """Run ``pending`` on ``client`` (an existing cluster's, closed at the end) or on a new local cluster."""
+    import logging
+
     from dask.distributed import Client, LocalCluster, as_completed
 
     cluster = None
-    if scheduler is not None:
-        client = _connect(scheduler)
-    else:
+    if client is None:
         cluster = LocalCluster(
             n_workers=workers, threads_per_worker=1, processes=True, env=_executor_env(workers), dashboard_address=None
         )
         client = Client(cluster)
+    failed = True
     try:
         todo, wait = pending, False
         while todo:
@@ -432,7 +440,15 @@ def _run_dask(pending: list[Point], out_dir: Path, workers, scheduler, retries, 
                 elif bar is not None:
                     bar.update(1)
             todo, wait = busy, True
+        failed = False
     finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        log = logging.getLogger("distributed")
+        level = log.level
+        if failed:  # cancelled tasks make the workers log warnings while they stop: one line is enough
+            log.setLevel(logging.CRITICAL)
+        try:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+        finally:
+            log.setLevel(level)
