@@ -29,12 +29,14 @@ def estimate(scene: Scene) -> dict[str, float]:
     Returns
     -------
     dict of str to float
-        ``state`` (initial and current displacements), ``bonds`` (per-bond
-        stiffness and rest lengths, equilibrium shifts and the temporaries of
-        their computation), ``scratch`` (per-thread kernel buffers and the
-        force and velocity fields of one observation), ``records`` (the
-        observables, twice: as recorded and stacked into the dataset) and
-        ``total``.
+        ``state`` (initial and current displacements), ``bonds`` (lattice
+        tables, per-bond stiffness and rest lengths, equilibrium shifts and the
+        temporaries of their computation), ``scratch`` (per-thread kernel
+        buffers and the force and velocity fields of one observation),
+        ``records`` (the timed observables twice, as recorded and stacked into
+        the dataset, and the network tables) and ``total``, the peak: state
+        and the lasting per-bond arrays plus the largest of the parts that do
+        not live at the same time.
     """
     m, r, o = scene.model, scene.run, scene.observe
     N, R = m.N, r.realizations
@@ -42,20 +44,20 @@ def estimate(scene: Scene) -> dict[str, float]:
     isz = 4 if r.precision == "float32" else 8
     f64 = 8
     state = R * 2 * C * f64 + (R * 2 * C * isz if isz != f64 else 0)
-    bonds = 0
+    bonds = 6 * B * f64 + 3 * C * f64  # lattice tables
+    setup = 0  # temporaries of the disorder draw, freed before the run
     if not m.homogeneous:
         bonds += R * B * f64 + (R * B * isz if isz != f64 else 0)
     if m.epsilon > 0:
-        # shift, rest lengths, and rest_lengths()'s temporaries (difference vectors, squares)
-        bonds += R * 2 * C * f64 + R * B * f64 + (R * B * isz if isz != f64 else 0) + 3 * R * B * f64
-    bonds += 6 * B * f64 + 3 * C * f64  # lattice tables
+        bonds += R * 2 * C * f64 + R * B * f64 + (R * B * isz if isz != f64 else 0)  # shifts, rest lengths
+        setup = 3 * R * B * f64  # rest_lengths(): difference vectors and their squares
     threads = max(1, os.cpu_count() or 1)
     per_thread = (8 * C if r.integrator == "heun" else 0) * isz + 20 * N * isz
     # one observation: spring forces, their float64 copy, the drift velocity, positions
     scratch = threads * per_thread + R * 2 * C * (isz + 3 * f64)
     if o.velocity == "piv":
         scratch += 2 * R * 2 * C * f64  # start states waiting for their end step
-    rec = 0
+    rec = 0  # the timed observables, one array per observation time
     if o.row_velocity is not None:
         rec += len(o.row_velocity.times) * R * N * f64
     if o.order_parameter is not None:
@@ -66,15 +68,16 @@ def estimate(scene: Scene) -> dict[str, float]:
         rec += (len(o.velocity_correlation.times) + 1) * 3 * (o.velocity_correlation.max_lag + 1) * f64
     if o.snapshot is not None:
         rec += len(o.snapshot.times) * R * C * 2 * 2 * f64
-    if o.network:
-        rec += 2 * R * B * f64 + R * C * 2 * f64 + 2 * B * f64
-    records = 2 * rec
+    network = 2 * R * B * f64 + R * C * 2 * f64 + 2 * B * f64 if o.network else 0
+    records = 2 * rec + network  # at the end: as recorded, stacked, and the network tables
+    # the peak: what lives throughout, plus the larger of the draw's temporaries and the run's
+    peak = state + bonds + max(setup, scratch + rec, records)
 
     def big(x) -> float:  # Python ints of any size: beyond 1e300 bytes is infinitely too much anyway
         return float(min(x, 10**300))
 
-    parts = {"state": big(state), "bonds": big(bonds), "scratch": big(scratch), "records": big(records)}
-    parts["total"] = sum(parts.values())
+    parts = {"state": big(state), "bonds": big(bonds + setup), "scratch": big(scratch), "records": big(records)}
+    parts["total"] = big(peak)
     return parts
 
 

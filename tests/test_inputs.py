@@ -296,18 +296,35 @@ def test_runs_too_large_for_memory_are_refused_before_allocating(scene, capsys, 
     assert not (scene.parent / "o.nc").exists()
 
 
-def test_memory_estimate_is_close_to_the_measured_peak():
+@pytest.mark.parametrize(
+    "raw",
+    [
+        {
+            "model": {"N": 96, "epsilon": 0.2},
+            "run": {"t_end": 1.0, "dt": 0.5, "realizations": 12, "integrator": "heun"},
+            "observe": {"snapshot": {"times": [0.5, 1.0]}, "network": True, "order_parameter": {"every": 0.5}},
+        },
+        {
+            "model": {"N": 128},
+            "run": {"t_end": 2.0, "dt": 0.5, "realizations": 16},
+            "observe": {"traction": {"layers": [3, 4], "times": [1.0, 2.0]}, "order_parameter": {"every": 0.5}},
+        },
+        {
+            "model": {"N": 64, "epsilon": 0.3},
+            "run": {"t_end": 5.0, "dt": 0.5, "realizations": 8, "precision": "float32"},
+            "observe": {"snapshot": {"times": [1, 2, 3, 4, 5]}},
+        },
+    ],
+    ids=["heun-epsilon-snapshots-network", "kappa-traction", "float32-epsilon-snapshots"],
+)
+def test_memory_estimate_is_close_to_the_measured_peak(raw):
+    # measured: the estimate is 1.03-1.18 times the peak tracemalloc sees (NumPy reports its arrays)
     import tracemalloc
 
     from membrane_nb.engine import Ensemble
     from membrane_nb.io import to_dataset
     from membrane_nb.memory import estimate
 
-    raw = {
-        "model": {"N": 96, "epsilon": 0.2},
-        "run": {"t_end": 1.0, "dt": 0.5, "realizations": 12, "integrator": "heun"},
-        "observe": {"snapshot": {"times": [0.5, 1.0]}, "network": True, "order_parameter": {"every": 0.5}},
-    }
     sc = load_scene(raw)
     Ensemble(load_scene(raw, {"N": 6})).run()  # compile outside the measurement
     tracemalloc.start()
@@ -315,7 +332,7 @@ def test_memory_estimate_is_close_to_the_measured_peak():
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     est = estimate(sc)["total"]
-    assert 0.7 * peak <= est <= 2.0 * peak, (est, peak)
+    assert 0.9 * peak <= est <= 1.4 * peak, (est, peak)
 
 
 # -- duplicates in lists ---------------------------------------------------------------------------

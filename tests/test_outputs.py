@@ -78,7 +78,7 @@ def test_a_signal_during_the_write_stops_cleanly_and_leaves_nothing(tmp_path, si
 
 
 @pytest.mark.parametrize("sig,code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
-def test_signals_at_random_moments_of_a_long_write_never_hang(tmp_path, sig, code):
+def test_signals_at_several_moments_of_a_long_write_never_hang(tmp_path, sig, code):
     # a 50 MB write (200 snapshots); the signal lands at several moments after the temporary file
     # appears, inside the netCDF library
     times = "[" + ",".join(str(i) for i in range(1, 201)) + "]"
