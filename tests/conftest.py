@@ -1,7 +1,16 @@
+import os
+
 import numpy as np
 import pytest
+from hypothesis import settings
 
 from membrane_nb.scene import load_scene
+
+# property tests draw the same examples on every run, so CI cannot flake on a rare draw; set
+# HYPOTHESIS_PROFILE=explore to search with fresh random examples instead
+settings.register_profile("ci", derandomize=True, print_blob=True)
+settings.register_profile("explore", derandomize=False, print_blob=True)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 
 def tiny_scene(**overrides):

@@ -21,7 +21,7 @@ from membrane_nb.scene import SCHEMA, load_scene, parse_assignment, require_obse
 from membrane_nb.sweep import load_sweep
 
 SETTINGS = settings(
-    max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow]
+    max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow]
 )
 BASE = "model: {N: 6}\nrun: {t_end: 1, dt: 0.5, realizations: 1}\nobserve: {order_parameter: {times: [1]}}\n"
 
