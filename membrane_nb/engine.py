@@ -274,20 +274,22 @@ class Ensemble:
 
             bar = tqdm(total=end, initial=self.step, unit="step", desc=self.scene.name, leave=False)
         wall0 = time.perf_counter()
-        for s in stops:
-            while self.step < s:
-                before = self.step
-                self.advance(min(s - self.step, max(1, end // 100)))
-                if bar is not None:
-                    bar.update(self.step - before)
-            if s in piv_base:
-                saved[piv_base[s]] = self.u.astype(np.float64)
-            if s in at and s not in self._observed:
-                self._observe(at[s], saved.pop(s, None), tau_steps)
-                self._observed.add(s)
+        try:
+            for s in stops:
+                while self.step < s:
+                    before = self.step
+                    self.advance(min(s - self.step, max(1, end // 100)))
+                    if bar is not None:
+                        bar.update(self.step - before)
+                if s in piv_base:
+                    saved[piv_base[s]] = self.u.astype(np.float64)
+                if s in at and s not in self._observed:
+                    self._observe(at[s], saved.pop(s, None), tau_steps)
+                    self._observed.add(s)
+        finally:
+            if bar is not None:  # also on an error or Ctrl-C: the bar's line is cleared for the message
+                bar.close()
         self._piv_saved = saved
-        if bar is not None:
-            bar.close()
         return self.result(wall=time.perf_counter() - wall0)
 
     def _observe(self, names: list[str], piv_start: np.ndarray | None, tau_steps: int) -> None:

@@ -23,14 +23,17 @@ def _scene(tmp_path):
 def test_ctrl_c_during_run_exits_cleanly_without_a_file(tmp_path):
     out = tmp_path / "long.nc"
     p = subprocess.Popen(
-        [sys.executable, "-m", "membrane_nb", "run", "demo", "--set", "run.t_end=20000", "-o", str(out)],
+        [sys.executable, "-m", "membrane_nb", "run", "demo", "--set", "run.t_end=20000", "--progress", "-o", str(out)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
     )
-    time.sleep(4.0)
+    first = p.stderr.read(1)  # the progress bar's first output: the run has started
+    assert first, "no progress output"
+    time.sleep(0.5)
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=60)
+    err = err.replace("\r", "\n")  # the progress bar redraws with carriage returns
     assert p.returncode == 130
     assert "Traceback" not in err and err.strip().splitlines()[-1] == "membrane-nb: interrupted; nothing was written"
     assert list(tmp_path.iterdir()) == []

@@ -31,7 +31,12 @@ import numpy as np
 import membrane_nb
 scene = json.loads(sys.argv[1]); over = json.loads(sys.argv[2])
 ds = membrane_nb.run(scene, over, include_timing=False)
-np.savez(sys.argv[3], **{k: ds[k].values for k in ds.data_vars})
+import threading
+from membrane_nb import threads
+# the pool starts a thread only when a block is submitted to it: a thread of it means two ran
+pool = [t.name for t in threading.enumerate() if t.name.startswith(threads._PREFIX)]
+np.savez(sys.argv[3], **{k: ds[k].values for k in ds.data_vars}, _pool_threads=np.array(len(pool)),
+         _n_threads=np.array(threads.n_threads()))
 """
 
 
@@ -49,6 +54,8 @@ def _run_in_subprocess(tmp_path, name, env_extra, overrides):
 
 
 def _assert_same(a, b):
+    a = {k: v for k, v in a.items() if not k.startswith("_")}
+    b = {k: v for k, v in b.items() if not k.startswith("_")}
     assert a.keys() == b.keys()
     for k in a:
         np.testing.assert_array_equal(a[k], b[k], err_msg=k)
@@ -59,6 +66,8 @@ def test_bitwise_identical_on_one_and_two_threads(tmp_path, integrator):
     over = {"run.integrator": integrator, "model.N": 12, "run.realizations": 5}
     one = _run_in_subprocess(tmp_path, "t1", {"NUMBA_NUM_THREADS": "1"}, over)
     two = _run_in_subprocess(tmp_path, "t2", {"NUMBA_NUM_THREADS": "2"}, over)
+    assert (int(one["_n_threads"]), int(one["_pool_threads"])) == (1, 0)  # one thread did everything
+    assert (int(two["_n_threads"]), int(two["_pool_threads"])) == (2, 1)  # a second thread really ran
     _assert_same(one, two)
 
 
