@@ -1,5 +1,7 @@
 """Dynamics against independent references: NumPy stepping, the exact chain, scipy, noise statistics."""
 
+import math
+
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -81,7 +83,13 @@ def test_centre_of_mass_moves_at_total_force_over_c0_cells(drive, far_edge):
     x0 = ens.positions()[:, 0].mean(axis=(1, 2))
     ens.advance(500)
     x1 = ens.positions()[:, 0].mean(axis=(1, 2))
-    expected = drive_profile(sc.model).sum() * sc.model.N / (sc.model.c0 * sc.model.N**2) * 50.0
+    # by hand: the springs' forces cancel in pairs, so the mean x moves at (total drive) / (c0 N^2).
+    # LDM: -F0 on the N cells of row 0; PM: -F0 exp(-n / xi) on every cell of row n, a geometric sum.
+    # N = 10, c0 = 10, F0 = 1, xi = 3, t = 500 steps of 0.1 = 50
+    q = math.exp(-1 / 3)
+    total = -10.0 if drive == "ldm" else -10.0 * (1 - q**10) / (1 - q)
+    expected = total / (10.0 * 100.0) * 50.0  # LDM: -0.5 exactly; PM: -1.700939...
+    assert expected == -0.5 if drive == "ldm" else abs(expected + 1.700939) < 1e-6
     np.testing.assert_allclose(x1 - x0, expected, rtol=1e-10)
 
 
@@ -235,7 +243,14 @@ def test_drift_velocity_is_force_over_c0():
     sc = tiny_scene(**{"model.delta": 0.2, "model.drive": "pm", "model.xi": 2.0})
     ens = Ensemble(sc)
     v = ens.drift_velocity()
-    f = ens.spring_forces()
-    f[:, 0] += drive_profile(sc.model)[None, :, None]
-    np.testing.assert_allclose(v, f / sc.model.c0, rtol=1e-15)
-    np.testing.assert_allclose(cells(v[0]).sum(axis=0)[0], drive_profile(sc.model).sum() * sc.model.N / 10.0)
+    # the forces from the slow NumPy reference, the drive from the PM law written out here
+    N, c0, xi = sc.model.N, sc.model.c0, 2.0
+    drive = np.array([-math.exp(-n / xi) for n in range(N)])
+    for r in range(len(ens.realizations)):
+        kappa = per_bond(ens.kappa, len(ens.realizations), ens.lattice.n_bonds)[r]
+        rest = per_bond(ens.rest, len(ens.realizations), ens.lattice.n_bonds)[r]
+        f = spring_forces(absolute(ens, r), ens.lattice.bond_cell, kappa, rest, ens.lattice.period_y)
+        f[:, 0] += np.repeat(drive, N)
+        np.testing.assert_allclose(cells(v[r]), f / c0, rtol=1e-12, atol=1e-15)
+    # the springs cancel in the sum: total velocity = total drive / c0
+    np.testing.assert_allclose(cells(v[0]).sum(axis=0)[0], drive.sum() * N / c0, rtol=1e-12)
