@@ -63,21 +63,31 @@ def drive_and_weight(N, drive, F0, xi):
     return -F0 * A, A
 
 
-def euler(pos, bonds, kappa, rest, period, fdrive, A, sigma, c0, dt, normals):
-    """One Euler-Maruyama step; normals is (C, 2) standard normal deviates."""
+def euler(pos, bonds, kappa, rest, period, fdrive, A, sigma, c0, dt, normals, held=None):
+    """One Euler-Maruyama step; normals is (C, 2) standard normal deviates.
+
+    ``held`` (C,) bool marks clamped cells: they feel no force and no noise, so they stay put.
+    """
     f = spring_forces(pos, bonds, kappa, rest, period)
     f[:, 0] += fdrive
-    return pos + dt / c0 * f + (np.sqrt(2 * sigma * A * dt) / c0)[:, None] * normals
+    w = (np.sqrt(2 * sigma * A * dt) / c0)[:, None] * normals
+    if held is not None:
+        f[held], w[held] = 0.0, 0.0
+    return pos + dt / c0 * f + w
 
 
-def heun(pos, bonds, kappa, rest, period, fdrive, A, sigma, c0, dt, normals):
-    """One stochastic Heun step with the same noise increment in both stages."""
+def heun(pos, bonds, kappa, rest, period, fdrive, A, sigma, c0, dt, normals, held=None):
+    """One stochastic Heun step with the same noise increment in both stages (``held`` as in euler)."""
     w = (np.sqrt(2 * sigma * A * dt) / c0)[:, None] * normals
     f1 = spring_forces(pos, bonds, kappa, rest, period)
     f1[:, 0] += fdrive
+    if held is not None:
+        f1[held], w[held] = 0.0, 0.0
     star = pos + dt / c0 * f1 + w
     f2 = spring_forces(star, bonds, kappa, rest, period)
     f2[:, 0] += fdrive
+    if held is not None:
+        f2[held] = 0.0
     return pos + dt / (2 * c0) * (f1 + f2) + w
 
 

@@ -230,6 +230,68 @@ def test_convergence_order_against_scipy(integrator, order):
     np.testing.assert_allclose(ratios, 2.0**order, rtol=0.15)
 
 
+@pytest.mark.parametrize("integrator", ["euler", "heun"])
+def test_clamped_far_edge_matches_the_numpy_reference_with_the_row_held(integrator):
+    # PM with noise on every row, disorder in stiffness and rest length: the clamped row must keep
+    # its bonds (dropping them, or letting the row feel noise or force, changes row N - 2 at once)
+    sc = tiny_scene(
+        **{
+            "model.N": 5,
+            "model.drive": "pm",
+            "model.xi": 2.0,
+            "model.epsilon": 0.2,
+            "model.delta": 0.15,
+            "model.sigma": 0.3,
+            "model.far_edge": "fixed",
+            "run.dt": 0.2,
+            "run.integrator": integrator,
+            "run.realizations": 2,
+        }
+    )
+    ens = Ensemble(sc)
+    m, lat = sc.model, ens.lattice
+    R, B = 2, lat.n_bonds
+    k, l0 = per_bond(ens.disorder.kappa, R, B), per_bond(ens.disorder.rest, R, B)
+    fdrive, A = drive_and_weight(m.N, m.drive, m.F0, m.xi)
+    held = np.repeat(np.arange(m.N), m.N) == m.N - 1
+    step = euler if integrator == "euler" else heun
+    pos = [absolute(ens, r) for r in range(R)]
+    start = [p.copy() for p in pos]
+    for s in range(200):
+        for r in range(R):
+            args = (lat.bond_cell, k[r], l0[r], lat.period_y, fdrive, A, m.sigma, m.c0, sc.run.dt)
+            pos[r] = step(pos[r], *args, engine_normals(ens, r, s), held=held)
+    ens.advance(200)
+    for r in range(R):
+        np.testing.assert_array_equal(pos[r][held], start[r][held])
+        assert np.abs(pos[r][~held] - start[r][~held]).max() > 0.05
+        np.testing.assert_allclose(absolute(ens, r), pos[r], atol=1e-12, rtol=0)
+
+
+def test_at_steady_state_the_clamped_row_holds_the_total_drive():
+    # no noise: every mobile cell comes to rest, F_spring + F_drive = 0 there; the spring forces sum
+    # to zero over all cells, so the clamped row's springs carry the whole drive: -F0 N (LDM, N = 6)
+    sc = tiny_scene(
+        **{
+            "model.N": 6,
+            "model.sigma": 0.0,
+            "model.delta": 0.1,
+            "model.far_edge": "fixed",
+            "run.dt": 0.5,
+            "run.t_end": 8000.0,
+        }
+    )
+    ens = Ensemble(sc)
+    ens.advance(16000)
+    f = ens.spring_forces()  # (R, 2, N, N)
+    reaction = f[:, :, -1, :].sum(axis=2)  # net spring force on the clamped row, per realization
+    # = -(sum of the mobile cells' spring forces) = the mobile cells' drive: -F0 N = -6, towards the wound
+    np.testing.assert_allclose(reaction[:, 0], -6.0, rtol=1e-9)
+    np.testing.assert_allclose(reaction[:, 1], 0.0, atol=1e-9)
+    v = ens.drift_velocity()
+    assert np.abs(v).max() < 1e-10
+
+
 def test_fixed_far_edge_does_not_move():
     sc = tiny_scene(**{"model.far_edge": "fixed", "model.delta": 0.1})
     ens = Ensemble(sc)
