@@ -150,3 +150,36 @@ def test_observable_reference_is_generated_from_the_registry():
 
     doc = Path(__file__).resolve().parents[1] / "docs" / "observables.md"
     assert doc.read_text() == obs.reference_markdown(), "regenerate: python -m membrane_nb.observables"
+
+
+@pytest.mark.parametrize("integrator", ["euler", "heun"])
+def test_piv_velocity_is_the_displacement_over_tau_from_states_saved_by_hand(integrator):
+    # tau = 5 steps, with noise and disorder, observation times that share and do not share a start
+    sc = tiny_scene(
+        **{
+            "model.drive": "pm",
+            "model.sigma": 0.3,
+            "model.epsilon": 0.1,
+            "model.delta": 0.1,
+            "run.integrator": integrator,
+            "run.t_end": 3.0,
+            "observe.velocity": "piv",
+            "observe.piv_interval": 0.5,
+            "observe.snapshot": {"times": [0.5, 2.0, 2.3, 3.0]},
+            "observe.row_velocity": {"times": [2.3, 3.0]},
+        }
+    )
+    res = Ensemble(sc).run()
+    by_hand = Ensemble(sc)
+    states = {0: by_hand.u.astype(np.float64)}
+    for step in range(1, 31):
+        by_hand.advance(1)
+        states[step] = by_hand.u.astype(np.float64)
+    R = 2
+    for i, t_step in enumerate((5, 20, 23, 30)):
+        v = (states[t_step] - states[t_step - 5]) / 0.5  # (R(t) - R(t - tau)) / tau, tau = 0.5 written out
+        np.testing.assert_array_equal(res.data["velocity"][:, i], v.reshape(R, 2, -1).transpose(0, 2, 1))
+    for i, t_step in enumerate((23, 30)):
+        v = (states[t_step] - states[t_step - 5]) / 0.5
+        np.testing.assert_array_equal(res.data["vx_row"][:, i], v[:, 0].mean(axis=2))
+    assert np.abs(res.data["velocity"]).max() > 0  # the noise moved things
