@@ -19,6 +19,7 @@ import xarray as xr
 import yaml
 
 from .files import atomic_write, check_output_folder
+from .io import open_run
 from .params import SceneError
 from .scene import load_scene
 from .theory import chain_velocity, continuum_velocity
@@ -175,8 +176,7 @@ def _open(path: Path) -> xr.Dataset:
     if not path.is_file():
         raise SceneError(f"{path}: no such file")
     try:
-        with xr.open_dataset(path, engine="netcdf4") as ds:
-            ds = ds.load()
+        ds = open_run(path)
     except (OSError, ValueError, RuntimeError) as exc:
         raise SceneError(f"{path}: cannot be read as netCDF ({str(exc).splitlines()[0][:80]})") from None
     if "sweep_name" in ds.attrs:

@@ -333,10 +333,15 @@ def parse_yaml(text: str) -> Any:
         One line: where the YAML is invalid (line and problem), or which key is duplicated.
     """
     try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
-        if node is not None:
+        loader = yaml.SafeLoader(text)  # what yaml.safe_load does, with the composed tree checked first
+        try:
+            node = loader.get_single_node()
+            if node is None:
+                return None
             _duplicate_keys(node, "", set())
-        return yaml.safe_load(text)
+            return loader.construct_document(node)
+        finally:
+            loader.dispose()
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark is not None else ""

@@ -25,9 +25,9 @@ ALLOWED = {
     "stats": set(),
     "units": set(),
     "theory": set(),
-    "figures": {"files", "params", "scene", "theory"},
+    "figures": {"files", "io", "params", "scene", "theory"},
     "api": {"engine", "io", "scene", "params"},
-    "sweep": {"engine", "files", "io", "memory", "params", "scene", "sweep"},
+    "sweep": {"engine", "files", "io", "memory", "observables", "params", "scene", "sweep"},
     "bench": {"engine", "files", "lattice", "scene", "threads"},
     "cli": {"api", "bench", "engine", "figures", "files", "io", "params", "scene", "stats", "sweep"},
 }

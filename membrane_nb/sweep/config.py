@@ -149,8 +149,7 @@ def parse_sweep(raw: Any, where: str = "sweep", text: str = "") -> SweepConfig:
         try:
             check_memory(load_scene(p.raw))
         except SceneError as exc:
-            coords = ", ".join(f"{k}={v}" for k, v in p.coords.items())
-            raise SceneError(f"{where}: grid point ({coords}): {exc}") from None
+            raise SceneError(f"{where}: {p.label}: {exc}") from None
     return cfg
 
 

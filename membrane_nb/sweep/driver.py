@@ -22,6 +22,7 @@ import yaml
 from ..engine import DivergenceError, Ensemble
 from ..files import file_lock, partial_prefix
 from ..io import open_run, write_netcdf
+from ..observables import unit_attrs
 from ..params import ModelParams, SceneError
 from ..scene import load_scene
 from .config import SweepConfig
@@ -36,12 +37,7 @@ _STATIC = ("bond_cell",)
 # netCDF attributes of each model key as a grid coordinate: CF units "1" and the model unit in model_units
 # (UDUNITS reads "a0" as dimensionless and cannot read "f0"; see observables.unit_attrs)
 _MODEL_META = {
-    f.name: {
-        "units": "1",
-        **({"model_units": f.metadata["units"]} if f.metadata["units"] not in ("", "1") else {}),
-        "long_name": f.metadata["doc"],
-    }
-    for f in fields(ModelParams)
+    f.name: {**unit_attrs(f.metadata["units"] or "1"), "long_name": f.metadata["doc"]} for f in fields(ModelParams)
 }
 
 
@@ -185,7 +181,7 @@ def combine(cfg: SweepConfig, out_dir: str | Path) -> xr.Dataset:
     data_vars["dt"] = (
         tuple(gdims),
         np.array([float(ds.attrs["dt"]) for ds in dsets]).reshape(shape),
-        {"units": "1", "model_units": "t0", "long_name": "time step dt the grid point ran with"},
+        {**unit_attrs("t0"), "long_name": "time step dt the grid point ran with"},
     )
     data_vars["integrator"] = (
         tuple(gdims),
@@ -255,12 +251,6 @@ def _executor_env(workers: int) -> dict:
 
 def _n_complete(out_dir: Path, pts: list[Point]) -> int:
     return sum((out_dir / p.filename).exists() for p in pts)
-
-
-def _where(p: Point) -> str:
-    return (
-        "grid point (" + ", ".join(f"{k}={list(v) if isinstance(v, tuple) else v}" for k, v in p.coords.items()) + ")"
-    )
 
 
 def _check_existing(cfg: SweepConfig, out_dir: Path, pts: list[Point], force: bool) -> None:
@@ -379,7 +369,7 @@ def _run_serial(pending: list[Point], out_dir: Path, bar, wait: bool) -> list[Po
         try:
             status = run_point(p.raw, p.key, str(out_dir), wait=wait)["status"]
         except DivergenceError as exc:
-            raise type(exc)(f"{_where(p)}: {exc}") from None
+            raise type(exc)(f"{p.label}: {exc}") from None
         if status == "busy":
             busy.append(p)
         elif bar is not None:
@@ -434,7 +424,7 @@ def _run_dask(pending: list[Point], out_dir: Path, workers, client, retries, bar
                 except DivergenceError as exc:
                     for other in futures:
                         other.cancel()
-                    raise type(exc)(f"{_where(p)}: {exc}") from None
+                    raise type(exc)(f"{p.label}: {exc}") from None
                 if status == "busy":
                     busy.append(p)
                 elif bar is not None:

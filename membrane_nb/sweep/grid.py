@@ -36,6 +36,12 @@ class Point:
         return hashlib.sha256((FORMAT + canon).encode()).hexdigest()[:16]
 
     @property
+    def label(self) -> str:
+        """``grid point (xi=2.0, kappa=[0.25, 0.75])``: how messages name the point."""
+        values = ", ".join(f"{k}={list(v) if isinstance(v, tuple) else v}" for k, v in self.coords.items())
+        return f"grid point ({values})"
+
+    @property
     def filename(self) -> str:
         return f"point-{self.key}.nc"
 
