@@ -498,15 +498,16 @@ def load_scene(
     if isinstance(source, Scene):
         if not overrides:
             return source
-        source = parse_yaml(source.text) or {}
-    raw, name = read_raw(source)
+        raw, name = parse_yaml(source.text) or {}, source.name
+    else:
+        raw, name = read_raw(source)
     try:
         if overrides:
             raw = apply_overrides(raw, overrides)
         return _build(raw, name)
     except SceneError as exc:
         if exc.where is None and not isinstance(source, Mapping):
-            exc.where = str(source)
+            exc.where = source.name if isinstance(source, Scene) else str(source)
         raise
 
 

@@ -119,3 +119,13 @@ def test_cli_lists_scenes(tmp_path):
     assert p.returncode == 0
     for name in FIGURES:
         assert name in p.stdout
+
+
+def test_a_scene_object_with_overrides_keeps_its_name():
+    sc = load_scene("demo")
+    assert load_scene(sc) is sc
+    again = load_scene(sc, {"N": 16})
+    assert again.name == "demo" and again.model.N == 16
+    with pytest.raises(SceneError) as exc:
+        load_scene(sc, {"N": 1})
+    assert exc.value.where == "demo"
