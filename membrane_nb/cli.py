@@ -110,8 +110,12 @@ def _run(args) -> int:
     require_observables(scene)
     ds = run(scene, progress=args.progress)
     path = write_netcdf(ds, out, force=args.force)
-    for line in summary_lines(ds):
-        print(line)
+    try:
+        for line in summary_lines(ds):
+            print(line)
+    except KeyboardInterrupt as exc:  # the output is whole and in place: say so
+        exc.written = str(path)
+        raise
     print(f"wrote {path}")
     return 0
 
@@ -179,9 +183,12 @@ def _error(message: str) -> None:
 
 
 def _kept(exc: BaseException) -> str:
-    """What an interrupted or failed sweep kept, as the driver recorded it on the exception."""
+    """What an interrupted or failed command kept: a sweep's points, or an output already in place."""
     note = getattr(exc, "sweep_note", None)
-    return f"; {note}" if note else "; nothing was written"
+    if note:
+        return f"; {note}"
+    written = getattr(exc, "written", None)
+    return f"; {written} had been written completely before" if written else "; nothing was written"
 
 
 def main(argv: list[str] | None = None) -> int:

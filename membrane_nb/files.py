@@ -58,6 +58,11 @@ def _signals_held() -> Iterator[None]:
         yield
     finally:
         _writing -= 1
+    _raise_pending()
+
+
+def _raise_pending() -> None:
+    """Raise the interruption held during the write, once no write is in progress."""
     if not _writing and _pending:
         exc = _pending.pop()
         _pending.clear()
@@ -92,7 +97,9 @@ def atomic_write(path: str | Path) -> Iterator[Path]:
     any exception, ``KeyboardInterrupt`` and the package's signal exits
     included, it is removed and the exception goes on. An interruption that
     the command line's signal handlers raise during the block is held until
-    the block ends (then the file is removed, not renamed). A ``RuntimeError`` of
+    the block ends (then the file is removed, not renamed); one raised during
+    the rename is held until the rename is done, and carries the attribute
+    ``written`` (the complete file's path). A ``RuntimeError`` of
     the netCDF or HDF5 library (what a full disk raises there) becomes a
     :class:`WriteError`.
 
@@ -106,18 +113,30 @@ def atomic_write(path: str | Path) -> Iterator[Path]:
     fd, name = tempfile.mkstemp(prefix=partial_prefix(path), suffix=".part", dir=folder)
     os.close(fd)
     tmp = Path(name)
+    renamed = False
     try:
         os.chmod(tmp, 0o666 & ~current_umask())
         with _signals_held():  # a signal here takes effect when the write ends, before the rename
             yield tmp
-        os.replace(tmp, path)
+        # one held during the rename is raised after it: the file is then whole, and the exception says so
+        global _writing
+        _writing += 1
+        try:
+            os.replace(tmp, path)
+            renamed = True
+        finally:
+            _writing -= 1
+        _raise_pending()
     except RuntimeError as exc:
         tmp.unlink(missing_ok=True)
         if any(s in str(exc) for s in _C_WRITE_ERRORS):
             raise WriteError(errno.EIO, f"{exc} (is the disk full?)", str(path)) from None
         raise
-    except BaseException:
-        tmp.unlink(missing_ok=True)
+    except BaseException as exc:
+        if renamed:
+            exc.written = str(path)
+        else:
+            tmp.unlink(missing_ok=True)
         raise
 
 

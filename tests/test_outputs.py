@@ -103,12 +103,48 @@ def test_signals_at_several_moments_of_a_long_write_never_hang(tmp_path, sig, co
             p.communicate()
             raise AssertionError(f"hung after a signal {delay:.2f} s into the write") from None
         assert "Traceback" not in err, err
-        if p.returncode == 0:  # the write had ended: the file is complete
+        if p.returncode == 0 or _files(out_dir) == ["y.nc"]:  # the write had ended: the file is complete
             assert _files(out_dir) == ["y.nc"]
             xr.open_dataset(out_dir / "y.nc").close()
+            if p.returncode != 0:  # interrupted after the rename: the message must not deny the file
+                assert p.returncode == code, err
+                assert err.strip().endswith(f"{out_dir / 'y.nc'} had been written completely before"), err
         else:
             assert p.returncode == code, err
             assert _files(out_dir) == [], err
+            assert err.strip().endswith("nothing was written"), err
+
+
+@pytest.mark.parametrize("moment", ["rename", "summary"])
+def test_a_signal_after_the_file_is_in_place_says_it_was_written(tmp_path, capsys, monkeypatch, moment):
+    # deterministic versions of the window the test above can hit by chance: the signal arrives
+    # while the complete file is renamed into place, or while the summary is printed after it
+    import membrane_nb.files
+    import membrane_nb.stats
+
+    scene = tmp_path / "in.yaml"
+    scene.write_text(TINY)
+    out = tmp_path / "r.nc"
+    if moment == "rename":
+        real = os.replace
+
+        def replace(a, b):
+            real(a, b)
+            os.kill(os.getpid(), signal.SIGTERM)
+
+        monkeypatch.setattr(membrane_nb.files.os, "replace", replace)
+    else:
+
+        def summary_lines(ds):
+            os.kill(os.getpid(), signal.SIGTERM)
+            return []
+
+        monkeypatch.setattr(membrane_nb.stats, "summary_lines", summary_lines)
+    code, err = _main(capsys, "run", scene, "-o", out)
+    assert code == 143
+    assert err == [f"membrane-nb: terminated by SIGTERM; {out} had been written completely before"]
+    assert _files(tmp_path) == ["in.yaml", "r.nc"]
+    xr.open_dataset(out).close()
 
 
 @pytest.mark.parametrize("sig,code", [(signal.SIGTERM, 143), (signal.SIGHUP, 129), (signal.SIGINT, 130)])
