@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import os
 import signal
 import sys
 import threading
@@ -230,4 +231,12 @@ def main(argv: list[str] | None = None) -> int:
         signum = exc.signum if isinstance(exc, Terminated) else signal.SIGINT
         what = "interrupted" if signum == signal.SIGINT else f"terminated by {signal.Signals(signum).name}"
         print(f"membrane-nb: {what}{_kept(exc)}", file=sys.stderr)
-        return 128 + int(signum)
+        status = 128 + int(signum)
+        if argv is None:
+            # the command line: exit with the status now. CPython kills itself with the signal at exit
+            # when the interruption passed through some C-level evaluation, even once caught here (seen
+            # on a cold start: killed by SIGINT, status -2, after this message); files are clean by now
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(status)
+        return status
