@@ -20,7 +20,7 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(VENV)/bin/ruff check membrane_nb tests benchmarks docs/examples
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -m "not validate"
 
 test-all: $(STAMP)
 	$(PY) -m pytest -q -m "validate or not validate"
