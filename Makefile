@@ -4,7 +4,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: setup demo test test-all lint format bench clean reproduce
+.PHONY: setup demo test test-all golden mutants lint format bench clean reproduce
 
 setup: $(STAMP)
 
@@ -22,8 +22,17 @@ test: $(STAMP)
 	$(VENV)/bin/ruff check membrane_nb tests benchmarks docs/examples
 	$(PY) -m pytest -q -m "not validate"
 
+# everything, with the paper-scale checks marked validate (about 1 minute more)
 test-all: $(STAMP)
 	$(PY) -m pytest -q -m "validate or not validate"
+
+# rewrite tests/data/golden: only for a change meant to change results (say so in CHANGELOG.md)
+golden: $(STAMP)
+	$(PY) -m tests.golden --write
+
+# plant every bug of tests/mutants/bugs.py in a scratch copy and run the suite against each
+mutants: $(STAMP)
+	$(PY) -m tests.mutants
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check membrane_nb tests benchmarks docs/examples
