@@ -16,8 +16,11 @@ The number of threads is numba's setting, ``numba.get_num_threads()``: ``NUMBA_N
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
 import threading
+from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor, wait
 
 PARALLELISM = "thread pool over nogil kernels"  # how kernels use threads, for provenance and benchmarks
@@ -78,6 +81,39 @@ def _on_pool_thread() -> bool:
     return threading.current_thread().name.startswith(_PREFIX)
 
 
+_DEFERRED = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
+
+
+@contextlib.contextmanager
+def _signals_after() -> Iterator[None]:
+    """In the main thread: record SIGINT, SIGTERM and SIGHUP during the block, deliver them after.
+
+    While blocks run on the pool, an interruption must not leave the caller before every block
+    has finished (they write the caller's arrays). A handler that raised at any point between
+    two submissions would lose track of a block already queued; recording the signal and
+    raising it once the block is over has no such gap. The original handlers are back in place
+    before a recorded signal is raised again, so it has its usual effect, just later (at most
+    one chunk of kernel work, about 0.1 s). Elsewhere than in the main thread signals are not
+    delivered at all, and nothing changes.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    seen: list[int] = []
+    old = {}
+    for s in _DEFERRED:
+        handler = signal.getsignal(s)
+        if callable(handler) or handler == signal.default_int_handler:
+            old[s] = signal.signal(s, lambda signum, frame: seen.append(signum))
+    try:
+        yield
+    finally:
+        for s, handler in old.items():
+            signal.signal(s, handler)
+        for s in dict.fromkeys(seen):
+            signal.raise_signal(s)
+
+
 def over_realizations(kernel, n_real: int, *args, threads: int | None = None) -> None:
     """Call ``kernel(*args, r0, r1)`` for contiguous blocks covering realizations 0 .. n_real - 1.
 
@@ -107,21 +143,17 @@ def over_realizations(kernel, n_real: int, *args, threads: int | None = None) ->
         kernel(*args, *parts[0])
         return
     pool = _get_pool()
-    futures = [pool.submit(kernel, *args, r0, r1) for r0, r1 in parts[1:]]
-    error = None
-    try:
-        kernel(*args, *parts[0])
-    except BaseException as exc:  # the other blocks write the same arrays: wait for them first
-        error = exc
-    pending = set(futures)
-    while pending:
+    with _signals_after():  # an interruption takes effect once every block has finished
+        futures = [pool.submit(kernel, *args, r0, r1) for r0, r1 in parts[1:]]
+        error = None
         try:
-            _, pending = wait(pending)
-        except BaseException as exc:  # e.g. KeyboardInterrupt while waiting: keep waiting
-            error = error or exc
-    for f in futures:
-        exc = f.exception()
-        if exc is not None and error is None:
+            kernel(*args, *parts[0])
+        except BaseException as exc:  # the other blocks write the same arrays: wait for them first
             error = exc
+        wait(futures)
+        for f in futures:
+            exc = f.exception()
+            if exc is not None and error is None:
+                error = exc
     if error is not None:
         raise error

@@ -14,6 +14,14 @@ from membrane_nb.threads import blocks, over_realizations
 needs_threads = pytest.mark.skipif(jit_disabled(), reason="with the JIT off every block runs in the calling thread")
 
 
+@pytest.fixture(autouse=True)
+def _ctrl_c_raises():
+    """Ctrl-C as in an interactive Python: a shell starts background jobs with SIGINT ignored."""
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, old)
+
+
 @pytest.mark.parametrize("n", [0, 1, 2, 3, 7, 64])
 @pytest.mark.parametrize("parts", [1, 2, 3, 8])
 def test_blocks_cover_every_realization_once_in_order(n, parts):
@@ -72,6 +80,32 @@ def test_ctrl_c_while_waiting_returns_only_after_every_block_finished():
     with pytest.raises(KeyboardInterrupt):
         over_realizations(kernel, 2, threads=2)
     assert done == [1]
+
+
+@needs_threads
+def test_ctrl_c_right_after_a_block_is_queued_still_waits_for_it(monkeypatch):
+    """The gap between queueing a block and waiting for it: the signal lands in it, every time."""
+    from membrane_nb import threads
+
+    pool = threads._get_pool()
+    real_submit = pool.submit
+    done = []
+
+    def submit(*a, **k):
+        future = real_submit(*a, **k)
+        os.kill(os.getpid(), signal.SIGINT)  # handled at the next bytecode of the caller
+        return future
+
+    def kernel(r0, r1):
+        if r0 > 0:
+            time.sleep(0.2)
+            done.append(r0)
+
+    monkeypatch.setattr(pool, "submit", submit)
+    with pytest.raises(KeyboardInterrupt):
+        over_realizations(kernel, 2, threads=2)
+    assert done == [1]
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the handler is back
 
 
 @needs_threads
