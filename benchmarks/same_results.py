@@ -9,7 +9,8 @@ not counted as failures). All built-in scenes take about 5 minutes on 2 cores.
     python benchmarks/same_results.py                 # against HEAD
     python benchmarks/same_results.py --rev HEAD~3 --scenes demo fig2-ldm
 
-Exit status 0 when every dataset's values are identical, 1 otherwise.
+Exit status 0 when every dataset's values are identical, 1 otherwise. A variable that an older
+version wrote under another name (``RENAMES``, see CHANGELOG.md) is compared under its new name.
 """
 
 from __future__ import annotations
@@ -22,6 +23,18 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+
+# names an older version of a run dataset used, with the names of this one (CHANGELOG.md, "Names"):
+# the old dataset is compared under the new names, so a rename alone is not a difference
+RENAMES = {
+    "vx_row": "row_velocity",
+    "phi": "row_order_parameter",
+    "Phi": "order_parameter",
+    "cvv": "velocity_correlation",
+    "cvv_pairs": "velocity_correlation_pairs",
+    "kappa": "bond_stiffness",
+    "rest_length": "bond_rest_length",
+}
 
 # run in a child process with the package under test first on sys.path
 RUNNER = """
@@ -45,12 +58,18 @@ def _run(tree: Path, scene: str, out: Path) -> None:
         raise SystemExit(f"{scene}: imported {p.stdout.strip()}, not the package in {tree}")
 
 
+def _renamed(ds):
+    """``ds`` (the older run dataset) with each variable it has under an old name renamed."""
+    return ds.rename({k: v for k, v in RENAMES.items() if k in ds.variables})
+
+
 def compare(a: Path, b: Path) -> tuple[list[str], list[str]]:
     """(value differences, attribute differences) between two netCDF files."""
     import numpy as np
     import xarray as xr
 
     with xr.open_dataset(a) as x, xr.open_dataset(b) as y:
+        y = _renamed(y)
         values, attrs = [], []
         names = sorted(set(x.variables) | set(y.variables))
         for n in names:

@@ -40,18 +40,18 @@ def base(kind: str) -> dict:
 
 def observables(data: dict) -> dict:
     out = {}
-    if "Phi" in data:
-        out["Phi(t)"] = data["Phi"].mean(axis=0)
-    if "vx_row" in data:
-        out["V_X rows 10, 20"] = data["vx_row"][:, -1, [10, 20]].mean(axis=0)
+    if "order_parameter" in data:
+        out["Phi(t)"] = data["order_parameter"].mean(axis=0)
+    if "row_velocity" in data:
+        out["V_X rows 10, 20"] = data["row_velocity"][:, -1, [10, 20]].mean(axis=0)
     if "traction" in data:
         tx = data["traction"][:, -1, 0, :, 0].ravel()
         d = tx - tx.mean()
         out["T_X layer 19: mean, std, kurtosis"] = np.array(
             [tx.mean(), tx.std(), (d**4).mean() / (d**2).mean() ** 2 - 3]
         )
-    if "cvv" in data:
-        out["C_vv diag_p"] = data["cvv"][-1, 1]
+    if "velocity_correlation" in data:
+        out["C_vv diag_p"] = data["velocity_correlation"][-1, 1]
     return out
 
 
@@ -129,8 +129,8 @@ def main(argv=None) -> int:
                     {"scene": kind, **s, "observable": name, "rel_error": rel_error(val, ref[name]), "seconds": cost}
                 )
             print(rows[-1], flush=True)
-        if "Phi" in res:
-            sem = res["Phi"].std(axis=0, ddof=1) / np.sqrt(res["Phi"].shape[0])
+        if "order_parameter" in res:
+            sem = res["order_parameter"].std(axis=0, ddof=1) / np.sqrt(res["order_parameter"].shape[0])
             rows.append(
                 {
                     "scene": kind,

@@ -11,6 +11,7 @@ import xarray as xr
 from .engine import Ensemble
 from .io import to_dataset
 from .params import Scene, SceneError
+from .progress import bar
 from .scene import DEFAULT_SCENE, load_scene, require_observables
 
 
@@ -50,7 +51,7 @@ def run(
 
     >>> import membrane_nb
     >>> ds = membrane_nb.run("demo", {"observe.row_velocity.times": [5, 10]}, N=16, t_end=10, realizations=2)
-    >>> ds.Phi.dims
+    >>> ds.order_parameter.dims
     ('realization', 't_order_parameter')
     >>> ds.sizes["realization"], ds.sizes["row"]
     (2, 16)
@@ -65,7 +66,7 @@ def run(
     ...     "observe": {"order_parameter": {"every": 1}},
     ... }
     >>> ds = membrane_nb.run(scene, include_timing=False)
-    >>> ds.Phi.shape  # realizations x observation times t = 0, 1, 2
+    >>> ds.order_parameter.shape  # realizations x observation times t = 0, 1, 2
     (3, 3)
     """
     merged = dict(overrides or {})
@@ -74,4 +75,6 @@ def run(
         raise SceneError(f"{both[0]}: set twice (in overrides and as a keyword); set it once")
     merged.update(params)
     sc = require_observables(load_scene(scene, merged))
-    return to_dataset(Ensemble(sc).run(progress=progress), include_timing=include_timing)
+    with bar(sc.name, enabled=progress) as report:
+        result = Ensemble(sc).run(progress=report)
+    return to_dataset(result, include_timing=include_timing)

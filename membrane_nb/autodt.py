@@ -16,32 +16,31 @@ The pilot measures the time-discretisation error only, not the statistical error
 
 from __future__ import annotations
 
-import copy
+import dataclasses
 import math
 from fractions import Fraction
 
 import numpy as np
 
-from .engine import Ensemble
-from .params import SceneError
+from .dynamics import advance, drift_velocity
+from .params import ObserveParams, Scene, SceneError
+from .state import init_state
 
 HEUN_COST = 2.5  # measured: docs/performance.md
 PILOT_TIME = 50.0  # [t0]; the fastest transients (relaxation of the initial kicks) are inside it
 MAX_HALVINGS = 10
 
 
-def _times(raw: dict) -> list[float]:
-    run = raw.get("run", {})
-    obs = raw.get("observe", {}) or {}
-    out = [float(run.get("t_end", 1000.0))]
-    for spec in obs.values():
-        if isinstance(spec, dict):
-            out += [float(t) for t in spec.get("times", [])]
-            if "every" in spec:
-                out.append(float(spec["every"]))
-    if obs.get("velocity") == "piv":
-        out.append(float(obs.get("piv_interval", 1.0)))
-    return [t for t in out if t > 0]
+def _times(scene: Scene) -> list[float]:
+    """t_end, every observation time (or ``every``) and the PIV interval: what dt must divide."""
+    o = scene.observe
+    out = [scene.run.t_end]
+    for spec in o.timed().values():
+        every = getattr(spec, "every", None)
+        out += [every] if every is not None else list(spec.times)
+    if o.velocity == "piv":
+        out.append(o.piv_interval)
+    return [float(t) for t in out if t > 0]
 
 
 def _grid(times: list[float]) -> Fraction:
@@ -52,55 +51,54 @@ def _grid(times: list[float]) -> Fraction:
     return g
 
 
-def choose(raw: dict, build) -> tuple[dict, str]:
-    """Resolve ``run.dt: auto`` in a raw scene.
+def _pilot_velocity(scene: Scene, integrator: str, dt: float, t: float) -> np.ndarray:
+    """Drift velocity after a noise-free run of ``t`` with ``integrator`` and ``dt`` (two realizations)."""
+    pilot = Scene(
+        model=dataclasses.replace(scene.model, sigma=0.0),
+        run=dataclasses.replace(
+            scene.run, dt=dt, t_end=t, integrator=integrator, realizations=min(2, scene.run.realizations)
+        ),
+        observe=ObserveParams(),
+        name="pilot",
+    )
+    state = init_state(pilot)
+    advance(state, pilot.run.n_steps)
+    return drift_velocity(state)
+
+
+def choose(scene: Scene) -> tuple[float, str | None, str]:
+    """Choose the time step and integrator of a scene with ``run.dt: auto``.
 
     Parameters
     ----------
-    raw : dict
-        Scene mapping with ``run.dt == "auto"``.
-    build : callable
-        ``build(raw, name) -> Scene`` (the scene module's builder).
+    scene : Scene
+        With ``run.dt == "auto"`` (``run.auto_dt``); ``run.tolerance`` is the error target.
 
     Returns
     -------
-    (raw with a number for run.dt and the chosen run.integrator, one-line note of the choice)
+    dt : float
+    integrator : str or None
+        None when ``t_end = 0`` (no pilot: the scene's integrator stays).
+    note : str
+        One line saying what was chosen and why (stored in the dataset's ``dt_auto``).
     """
-    raw = copy.deepcopy(raw)
-    run = raw.setdefault("run", {})
-    tol = float(run.pop("tolerance", 1e-2))
-    if not tol > 0:
-        raise SceneError(f"run.tolerance: must be a number > 0, got {tol!r}")
-    times = _times(raw)
+    run = scene.run
+    tol = run.tolerance
+    times = _times(scene)
     G = _grid(times) if times else Fraction(1, 10)
-    trial = copy.deepcopy(raw)
-    trial["run"]["dt"] = float(G) / 2**20
-    bound = build(trial, "trial").model.dt_bound
+    bound = scene.model.dt_bound
     n0 = max(1, math.ceil(float(G) / bound - 1e-9)) if math.isfinite(bound) else 1
-    t_end = float(run.get("t_end", 1000.0))
+    t_end = run.t_end
     pilot_t = min(t_end, float(G) * math.ceil(PILOT_TIME / float(G))) if t_end > 0 else 0.0
     if pilot_t == 0:
-        run["dt"] = float(G / n0)
-        return raw, f"dt = {run['dt']:g} (t_end = 0: no pilot)"
+        dt = float(G / n0)
+        return dt, None, f"dt = {dt:g} (t_end = 0: no pilot)"
     cache: dict[tuple[str, int], np.ndarray] = {}
 
     def velocity(integrator: str, n: int) -> np.ndarray:
-        key = (integrator, n)
-        if key not in cache:
-            p = copy.deepcopy(raw)
-            p["model"] = {**p.get("model", {}), "sigma": 0.0}
-            p["run"] = {
-                **p["run"],
-                "dt": float(G / n),
-                "t_end": pilot_t,
-                "integrator": integrator,
-                "realizations": min(2, int(p["run"].get("realizations", 8))),
-            }
-            p["observe"] = {}
-            ens = Ensemble(build(p, "pilot"))
-            ens.advance(ens.scene.run.n_steps)
-            cache[key] = ens.drift_velocity()
-        return cache[key]
+        if (integrator, n) not in cache:
+            cache[integrator, n] = _pilot_velocity(scene, integrator, float(G / n), pilot_t)
+        return cache[integrator, n]
 
     best = None
     notes = []
@@ -122,11 +120,9 @@ def choose(raw: dict, build) -> tuple[dict, str]:
             f"{float(G / (n0 * 2 ** (MAX_HALVINGS - 1))):g}; give run.dt explicitly"
         )
     _, integrator, dt, err = best
-    run["dt"] = dt
-    run["integrator"] = integrator
     note = (
         f"run.dt auto: chose {integrator} with dt = {dt:g} for tolerance {tol:g} (estimated relative error "
         f"{err:.2g} of the drift velocity after a noise-free pilot of t = {pilot_t:g}; candidates: "
         f"{'; '.join(notes)})"
     )
-    return raw, note
+    return dt, integrator, note

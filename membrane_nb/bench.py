@@ -20,9 +20,11 @@ import time
 import numba
 import numpy as np
 
-from .engine import Ensemble
+from .dynamics import advance
 from .lattice import Lattice
+from .model import draw_disorder
 from .scene import load_scene
+from .state import init_state
 from .threads import PARALLELISM
 
 
@@ -55,34 +57,41 @@ def bench_scene(
 
 
 def kernel_rate(scene, threads: int, seconds: float = 1.0) -> float:
-    """Median bond-updates per second of ``Ensemble.advance`` on ``threads`` Numba threads."""
+    """Median bond-updates per second of :func:`membrane_nb.dynamics.advance` on ``threads`` threads."""
     numba.set_num_threads(threads)
-    ens = Ensemble(scene)
-    ens.advance(2)  # compile / warm up
-    bonds = Lattice(scene.model.N).n_bonds * scene.run.realizations
+    state = init_state(scene)
+    advance(state, 2)  # compile / warm up
+    bonds = state.lattice.n_bonds * scene.run.realizations
     steps = 4
     while True:
         t0 = time.perf_counter()
-        ens.advance(steps)
+        advance(state, steps)
         if time.perf_counter() - t0 > seconds / 4:
             break
         steps *= 4
     reps = []
     for _ in range(3):
         t0 = time.perf_counter()
-        ens.advance(steps)
+        advance(state, steps)
         reps.append(time.perf_counter() - t0)
     return bonds * steps / float(np.median(reps))
 
 
-def numpy_rate(N: int = 128, precision: str = "float64", seconds: float = 0.5) -> float:
-    """Bond-updates per second of a vectorised NumPy Euler-Maruyama step (one realization, LDM)."""
+def numpy_rate(N: int = 128, precision: str = "float64", seconds: float = 0.5, epsilon: float = 0.0) -> float:
+    """Bond-updates per second of a vectorised NumPy Euler-Maruyama step (one realization, LDM).
+
+    The same force law as the kernels, F = kappa (|d| - l0) d / |d|, with the bench scene's own
+    stiffness and rest lengths (per bond when ``epsilon`` > 0).
+    """
     dtype = np.dtype(precision)
+    scene = bench_scene(N=N, precision=precision, epsilon=epsilon)
+    disorder = draw_disorder(scene.model, scene.run.seed, np.arange(1))
     lat = Lattice(N)
     i, j = lat.bond_cell.T
     st = lat.bond_stencil.astype(dtype)
     rng = np.random.default_rng(0)
-    k = (0.25 + 0.5 * rng.random(lat.n_bonds)).astype(dtype)
+    k = np.asarray(disorder.kappa, dtype).reshape(-1)
+    l0 = np.broadcast_to(np.asarray(disorder.rest, dtype).reshape(-1), k.shape)
     u = np.zeros((N * N, 2), dtype)
     drive = np.zeros(N * N, dtype)
     drive[:N] = -1
@@ -92,7 +101,7 @@ def numpy_rate(N: int = 128, precision: str = "float64", seconds: float = 0.5) -
     def step():
         d = st + u[j] - u[i]
         L = np.sqrt((d * d).sum(axis=1))
-        f = (k * (L - 1) / L)[:, None] * d
+        f = (k * (L - l0) / L)[:, None] * d
         fx = np.bincount(i, f[:, 0], N * N) - np.bincount(j, f[:, 0], N * N) + drive
         fy = np.bincount(i, f[:, 1], N * N) - np.bincount(j, f[:, 1], N * N)
         u[:, 0] += (dt_c0 * fx).astype(dtype)
@@ -173,7 +182,7 @@ def compile_cost() -> dict:
     """Seconds of the first ``advance`` call in a fresh process: cold (empty cache) and from the cache."""
     code = (
         "import time, numba; t0 = time.perf_counter(); import membrane_nb.bench as b; "
-        "e = b.Ensemble(b.bench_scene(N=16)); e.advance(1); print(time.perf_counter() - t0)"
+        "s = b.init_state(b.bench_scene(N=16)); b.advance(s, 1); print(time.perf_counter() - t0)"
     )
     out = {}
     with tempfile.TemporaryDirectory() as cache:
@@ -249,14 +258,14 @@ def status(key):
     for line in open("/proc/self/status"):
         if line.startswith(key):
             return int(line.split()[1]) * 1024
-warm = b.Ensemble(b.bench_scene(N=8, R=2, integrator={integrator!r}))
-warm.advance(2)  # import and compile everything first
+warm = b.init_state(b.bench_scene(N=8, R=2, integrator={integrator!r}))
+b.advance(warm, 2)  # import and compile everything first
 del warm
 base = status("VmRSS")
 open("/proc/self/clear_refs", "w").write("5")  # reset the peak (VmHWM) to the current RSS
-e = b.Ensemble(b.bench_scene(N={N}, R={R}, integrator={integrator!r}))
+e = b.init_state(b.bench_scene(N={N}, R={R}, integrator={integrator!r}))
 state = e.u.nbytes + (e.kappa.nbytes if isinstance(e.kappa, np.ndarray) else 0)
-e.advance(20)
+b.advance(e, 20)
 print(state, base, status("VmHWM"))
 """
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

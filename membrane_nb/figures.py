@@ -3,10 +3,11 @@
 matplotlib is an optional dependency (``pip install membrane_nb[plot]``). Each panel is drawn
 only when its variables are in the dataset:
 
-- 2a ``vx_row``: -<V_X> against row, with Eq. 4 (LDM) or Eq. 3 (PM) and the exact discrete chain;
-- 2b ``phi``: the phi_n kymograph over row and time; 2c ``Phi``: Phi(t) with t^(1/2) and t fits;
+- 2a ``row_velocity``: -<V_X> against row, with Eq. 4 (LDM) or Eq. 3 (PM) and the exact discrete chain;
+- 2b ``row_order_parameter``: the phi_n kymograph over row and time;
+- 2c ``order_parameter``: Phi(t) with t^(1/2) and t fits;
 - 3/4 ``traction``: P(T_X), P(T_Y) on a log scale per layer, with Gaussian fits;
-- 5 ``cvv``: C_vv against lag along Y and both diagonals, with the velocity field of an 8 x 8
+- 5 ``velocity_correlation``: C_vv against lag along Y and both diagonals, with the velocity field of an 8 x 8
   bulk region from ``velocity`` when a snapshot was taken.
 """
 
@@ -44,7 +45,7 @@ def fig2a(ds, plt):
     sc = _scene(ds)
     m = sc.model
     kappa0 = 0.5 * (m.kappa_min + m.kappa_max)
-    v = -ds["vx_row"].mean("realization")
+    v = -ds["row_velocity"].mean("realization")
     n = ds["row"].values
     force = -m.F0 * (np.exp(-n / m.xi) if m.drive == "pm" else (n == 0).astype(float))
     fig, ax = plt.subplots(figsize=(5, 3.6))
@@ -73,7 +74,7 @@ def fig2a(ds, plt):
 
 def fig2bc(ds, plt):
     out = {}
-    phi = ds["phi"].mean("realization")
+    phi = ds["row_order_parameter"].mean("realization")
     t = phi["t_order_parameter"].values
     fig, ax = plt.subplots(figsize=(5, 3.6))
     im = ax.pcolormesh(phi["row"].values, t, phi.values, shading="auto", cmap="viridis")
@@ -82,7 +83,7 @@ def fig2bc(ds, plt):
     ax.set_ylabel("t [t0]")
     ax.set_title("Fig. 2b, local order parameter", fontsize=9)
     out["fig2b_phi_kymograph"] = fig
-    Phi = ds["Phi"].mean("realization").values
+    Phi = ds["order_parameter"].mean("realization").values
     fig, ax = plt.subplots(figsize=(5, 3.6))
     ax.plot(t, Phi, "o", ms=3, label="engine")
     ok = t > 0
@@ -127,7 +128,7 @@ def fig34(ds, plt):
 
 
 def fig5(ds, plt):
-    c = ds["cvv"]
+    c = ds["velocity_correlation"]
     fig, ax = plt.subplots(figsize=(7, 3.8))
     styles = {"y": "-o", "diag_p": "-s", "diag_m": "-^"}
     for it, t in enumerate(c["t_velocity_correlation"].values):
@@ -146,7 +147,11 @@ def fig5(ds, plt):
     ax.legend(fontsize=6, loc="center left", bbox_to_anchor=(1.0, 0.5))
     if "velocity" in ds:
         N = ds.sizes["row"] if "row" in ds.sizes else int(np.sqrt(ds.sizes["cell"]))
-        lo = int(ds.attrs.get("cvv_note", "rows 40..").split()[1].split("..")[0]) if "cvv_note" in ds.attrs else 40
+        lo = (
+            int(ds.attrs.get("velocity_correlation_note", "rows 40..").split()[1].split("..")[0])
+            if "velocity_correlation_note" in ds.attrs
+            else 40
+        )
         rows = np.arange(lo, lo + 8)
         cols = np.arange(N // 2 - 4, N // 2 + 4)
         cells = (rows[:, None] * N + cols[None, :]).ravel()
@@ -162,10 +167,10 @@ def fig5(ds, plt):
 
 # panel -> the variable it needs, and the scene key that records it
 PANELS = {
-    "2a": ("vx_row", "observe.row_velocity"),
-    "2b/2c": ("phi", "observe.order_parameter"),
+    "2a": ("row_velocity", "observe.row_velocity"),
+    "2b/2c": ("row_order_parameter", "observe.order_parameter"),
     "3/4": ("traction", "observe.traction"),
-    "5": ("cvv", "observe.velocity_correlation"),
+    "5": ("velocity_correlation", "observe.velocity_correlation"),
 }
 
 
@@ -216,13 +221,13 @@ def draw(path: str | Path, out_dir: str | Path) -> list[Path]:
     ds = _open(path)
     plt = _plt()
     figs = {}
-    if "vx_row" in ds:
+    if "row_velocity" in ds:
         figs.update(fig2a(ds, plt))
-    if "phi" in ds:
+    if "row_order_parameter" in ds:
         figs.update(fig2bc(ds, plt))
     if "traction" in ds:
         figs.update(fig34(ds, plt))
-    if "cvv" in ds:
+    if "velocity_correlation" in ds:
         figs.update(fig5(ds, plt))
     created = not out_dir.exists()
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -20,23 +20,6 @@ from . import observables as obs
 from .engine import RunResult
 from .files import atomic_write, check_output_file
 
-# attributes of the index and label coordinates; labels (strings) have no units
-_COORD_DOCS = {
-    "realization": {"units": "1", "long_name": "global realization index"},
-    "row": {"units": "1", "long_name": "row n, counted from the wound edge"},
-    "layer": {"units": "1", "long_name": "row n of a traction layer"},
-    "column": {"units": "1", "long_name": "column m within the row"},
-    "cell": {"units": "1", "long_name": "flat cell index n * N + m"},
-    "bond": {"units": "1", "long_name": "bond index (n * 2 + family) * N + m"},
-    "lag": {"units": "1", "long_name": "lag in cells along Y or in bonds along a diagonal"},
-    "component": {"long_name": "vector component: x (along X, away from the wound) or y (along Y)"},
-    "direction": {
-        "long_name": "direction of the correlation: y (cells along Y), diag_p (b bonds, Y increasing) "
-        "or diag_m (a bonds, Y decreasing)"
-    },
-    "end": {"long_name": "end of a bond: upper (the cell in row n) or lower (the cell in row n + 1)"},
-}
-
 
 def provenance() -> dict[str, str]:
     """Versions of the package and of what it runs on."""
@@ -68,40 +51,28 @@ def to_dataset(result: RunResult, *, include_timing: bool = True) -> xr.Dataset:
         must be bitwise comparable across runs.
     """
     scene = result.scene
-    N = scene.model.N
-    coords: dict[str, tuple] = {"realization": ("realization", result.realizations)}
+    coords: dict[str, tuple] = {}
     for name, ts in result.times.items():
         td = obs.time_dim(name)
         coords[td] = (td, ts, {**obs.unit_attrs("t0"), "long_name": f"observation time of {name}"})
     dims_used = {d for var in result.data for d in obs.VARIABLES[var].dims}
-    if "row" in dims_used:
-        coords["row"] = ("row", np.arange(N))
-    if "layer" in dims_used:
-        coords["layer"] = ("layer", np.array(scene.observe.traction.layers))
-    if "column" in dims_used:
-        coords["column"] = ("column", np.arange(N))
-    if "component" in dims_used:
-        coords["component"] = ("component", np.array(["x", "y"]))
-    if "direction" in dims_used:
-        coords["direction"] = ("direction", np.array(obs.DIRECTIONS))
-    if "lag" in dims_used:
-        coords["lag"] = ("lag", np.arange(scene.observe.velocity_correlation.max_lag + 1))
-    if "cell" in dims_used:
-        coords["cell"] = ("cell", np.arange(N * N))
-        coords["cell_row"] = ("cell", np.repeat(np.arange(N), N), {"units": "1", "long_name": "row of the cell"})
-        coords["cell_column"] = ("cell", np.tile(np.arange(N), N), {"units": "1", "long_name": "column of the cell"})
-    if "bond" in dims_used:
-        coords["bond"] = ("bond", np.arange(2 * N * (N - 1)))
-    if "end" in dims_used:
-        coords["end"] = ("end", np.array(["upper", "lower"]))
+    for dim, c in obs.COORDINATES.items():
+        if dim in dims_used or dim == "realization":
+            coords[dim] = (dim, c.values(scene), dict(c.attrs))
+            for name, values, attrs in c.extra:
+                coords[name] = (dim, values(scene), dict(attrs))
     data_vars = {}
     for var, arr in result.data.items():
         spec = obs.VARIABLES[var]
         data_vars[var] = (spec.dims, arr, spec.attrs)
     ds = xr.Dataset(data_vars, coords=coords)
-    for c, doc in _COORD_DOCS.items():
-        if c in ds.coords:
-            ds[c].attrs.update(doc)
+    ds.attrs.update(_attributes(result, include_timing))
+    return ds
+
+
+def _attributes(result: RunResult, include_timing: bool) -> dict:
+    """The global attributes of a run dataset: provenance, the physics settings, notes, timing."""
+    scene = result.scene
     o = scene.observe
     prov = provenance()
     created = datetime.now(timezone.utc).isoformat(timespec="seconds") if include_timing else None
@@ -130,19 +101,18 @@ def to_dataset(result: RunResult, *, include_timing: bool = True) -> xr.Dataset:
     }
     if scene.dt_auto:
         attrs["dt_auto"] = scene.dt_auto
-    if "cvv" in result.data:
-        attrs["cvv_note"] = (
+    if "velocity_correlation" in result.data:
+        attrs["velocity_correlation_note"] = (
             f"rows {o.velocity_correlation.rows[0]}..{o.velocity_correlation.rows[1]} (both included); "
             "velocities used as they are, no mean subtracted; normalised by <v^2> over the strip"
         )
     if o.order_parameter is not None:
         zb = o.order_parameter.zero_below
-        attrs["phi_zero_below"] = "off" if zb is None else f"cells with -V_X < {zb:g} set to V = 0"
+        attrs["order_parameter_zero_below"] = "off" if zb is None else f"cells with -V_X < {zb:g} set to V = 0"
     if include_timing:
         attrs["created"] = created
         attrs.update({f"stats_{k}": float(v) for k, v in result.stats.items()})
-    ds.attrs.update(attrs)
-    return ds
+    return attrs
 
 
 def netcdf_encoding(ds: xr.Dataset) -> dict[str, dict]:

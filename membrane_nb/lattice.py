@@ -43,10 +43,6 @@ class Lattice:
         return self.a0 / math.sqrt(2.0)
 
     @property
-    def n_cells(self) -> int:
-        return self.N * self.N
-
-    @property
     def n_bonds(self) -> int:
         return 2 * self.N * (self.N - 1)
 

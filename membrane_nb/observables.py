@@ -15,9 +15,13 @@ functions below are NumPy reductions evaluated at observation times only.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+
+from .params import CorrelationSpec, OrderParameterSpec, Times, TractionSpec
 
 # CF version of the files (io, sweep); cfchecker 4.1.0 checks up to CF-1.8 (tests/test_cf.py)
 CONVENTIONS = "CF-1.8"
@@ -76,46 +80,306 @@ def time_dim(observable: str) -> str:
 
 _R = "realization"
 
-VARIABLES: dict[str, Variable] = {
-    v.name: v
-    for v in (
-        Variable("vx_row", (_R, time_dim("row_velocity"), "row"), "a0/t0", "mean x velocity of the row <V_X>_n"),
-        Variable(
-            "phi",
-            (_R, time_dim("order_parameter"), "row"),
-            "1",
-            "local order parameter phi_n = -<V_X>_n / <|V|>_n",
+# what an observable may ask of the state at an observation time (see Observable.needs)
+NEEDS = ("forces", "velocity", "positions")
+
+
+@dataclass(frozen=True)
+class Observable:
+    """One scene key under ``observe:``: what it records, what it needs and how it computes.
+
+    Attributes
+    ----------
+    key : str
+        The scene key (``observe.<key>``) and the name of its time coordinate ``t_<key>``.
+    variables : tuple of Variable
+        What it records; each variable's dims use the time dim ``t_<key>`` unless it is in
+        ``constant``.
+    needs : frozenset of str
+        Which of :data:`NEEDS` ``compute`` reads from its sample: the engine evaluates only
+        those (spring forces, velocities, positions), and PIV velocities save a start state
+        only for observables that need velocities.
+    compute : callable
+        ``compute(sample, spec) -> {variable name: array}`` for one observation time.
+        ``sample`` has ``state`` and the attributes in ``needs``; ``spec`` is the scene's
+        entry (``scene.observe.<key>``).
+    spec : type
+        The dataclass of its scene entry (:class:`membrane_nb.params.Times` or a subclass,
+        whose fields and their metadata are the entry's keys), or None for an observable
+        switched on with ``true`` and computed once per run (``network``).
+    doc, form : str
+        Its meaning and the form of its scene entry, for docs/scenes.md.
+    constant : tuple of str
+        Variables that do not change with time (recorded once, no time dim).
+    """
+
+    key: str
+    variables: tuple[Variable, ...]
+    needs: frozenset[str]
+    compute: Callable[[Any, Any], dict[str, np.ndarray]]
+    spec: type | None
+    doc: str
+    form: str
+    constant: tuple[str, ...] = ()
+
+    @property
+    def timed(self) -> bool:
+        """Recorded at observation times (False: once per run, from the quenched set-up)."""
+        return self.spec is not None
+
+    def __post_init__(self) -> None:
+        unknown = set(self.needs) - set(NEEDS)
+        if unknown:
+            raise ValueError(f"observable {self.key} needs {sorted(unknown)} (allowed: {', '.join(NEEDS)})")
+        td = time_dim(self.key)
+        for v in self.variables:
+            with_time = td in v.dims
+            if self.timed and with_time == (v.name in self.constant):
+                raise ValueError(f"variable {v.name}: the time dim {td} must be in its dims unless it is constant")
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(v.name for v in self.variables)
+
+
+def _per_cell(a: np.ndarray) -> np.ndarray:
+    """(R, 2, N, N) -> (R, N * N, 2) float64, cells in flat order n * N + m."""
+    return a.reshape(a.shape[0], 2, -1).transpose(0, 2, 1).astype(np.float64, copy=False)
+
+
+def _order_parameter(sample, spec) -> dict[str, np.ndarray]:
+    phi, Phi = order_parameter(sample.velocity, spec.zero_below)
+    return {"row_order_parameter": phi, "order_parameter": Phi}
+
+
+def _velocity_correlation(sample, spec) -> dict[str, np.ndarray]:
+    cvv, pairs = velocity_correlation(sample.velocity, spec.rows, spec.max_lag)
+    return {"velocity_correlation": cvv, "velocity_correlation_pairs": pairs}
+
+
+def _network(sample, spec) -> dict[str, np.ndarray]:
+    """The quenched network of the sample's state (float64 whatever the run's precision)."""
+    state = sample.state
+    d, lat = state.disorder, state.lattice
+    R, B = len(state.realizations), lat.n_bonds
+
+    def per_bond(x) -> np.ndarray:
+        a = np.asarray(x, dtype=np.float64)
+        return a.reshape(R, B).copy() if a.ndim else np.full((R, B), float(a))
+
+    pos0 = lat.reference_positions[None].repeat(R, axis=0)
+    if d.shift is not None:
+        pos0 = pos0 + d.shift
+    return {
+        "bond_cell": lat.bond_cell,
+        "bond_stiffness": per_bond(d.kappa),
+        "bond_rest_length": per_bond(d.rest),
+        "position0": _per_cell(pos0),
+    }
+
+
+def _observable(key, needs, compute, spec, doc, form, *variables, **kw) -> Observable:
+    return Observable(key, tuple(variables), frozenset(needs), compute, spec, doc, form, **kw)
+
+
+def register(observable: Observable) -> Observable:
+    """Add an observable to the registry (and its variables): the one step that adding one takes.
+
+    The scene schema, the run's schedule, the dataset's dims, units and coordinates and the docs
+    are all read from the registry. Returns ``observable``.
+    """
+    if observable.key in OBSERVABLES:
+        raise ValueError(f"observable {observable.key} is already registered")
+    clash = [v.name for v in observable.variables if v.name in VARIABLES]
+    if clash:
+        raise ValueError(f"variable {clash[0]} is already recorded by another observable")
+    OBSERVABLES[observable.key] = observable
+    VARIABLES.update({v.name: v for v in observable.variables})
+    return observable
+
+
+def unregister(key: str) -> None:
+    """Remove a registered observable (for tests that register one of their own)."""
+    o = OBSERVABLES.pop(key)
+    for v in o.variables:
+        VARIABLES.pop(v.name, None)
+
+
+_V = Variable
+OBSERVABLES: dict[str, Observable] = {
+    o.key: o
+    for o in (
+        _observable(
+            "row_velocity",
+            {"velocity"},
+            lambda s, spec: {"row_velocity": row_velocity(s.velocity)},
+            Times,
+            "mean x velocity per row",
+            "`{times: [...]}`",
+            _V("row_velocity", (_R, time_dim("row_velocity"), "row"), "a0/t0", "mean x velocity of the row <V_X>_n"),
         ),
-        Variable("Phi", (_R, time_dim("order_parameter")), "1", "global order parameter Phi = mean over rows of phi_n"),
-        Variable(
+        _observable(
+            "order_parameter",
+            {"velocity"},
+            _order_parameter,
+            OrderParameterSpec,
+            "local and global order parameter",
+            "`{every: T}` or `{times: [...]}`, optional `zero_below: 1e-14`",
+            _V(
+                "row_order_parameter",
+                (_R, time_dim("order_parameter"), "row"),
+                "1",
+                "local order parameter phi_n = -<V_X>_n / <|V|>_n",
+            ),
+            _V(
+                "order_parameter",
+                (_R, time_dim("order_parameter")),
+                "1",
+                "global order parameter Phi = mean over rows of phi_n",
+            ),
+        ),
+        _observable(
             "traction",
-            (_R, time_dim("traction"), "layer", "column", "component"),
-            "f0",
-            "traction T = -(net spring force) on the cells of a layer",
+            {"forces"},
+            lambda s, spec: {"traction": traction(s.forces, spec.layers)},
+            TractionSpec,
+            "traction on layers",
+            "`{layers: [...], times: [...]}`",
+            _V(
+                "traction",
+                (_R, time_dim("traction"), "layer", "column", "component"),
+                "f0",
+                "traction T = -(net spring force) on the cells of a layer",
+            ),
         ),
-        Variable(
-            "cvv",
-            (time_dim("velocity_correlation"), "direction", "lag"),
-            "1",
-            "velocity correlation <v(0).v(lag)> / <v^2> over the strip and realizations",
+        _observable(
+            "velocity_correlation",
+            {"velocity"},
+            _velocity_correlation,
+            CorrelationSpec,
+            "velocity correlations in a strip",
+            "`{rows: [first, last], times: [...], max_lag: L}`",
+            _V(
+                "velocity_correlation",
+                (time_dim("velocity_correlation"), "direction", "lag"),
+                "1",
+                "velocity correlation <v(0).v(lag)> / <v^2> over the strip and realizations",
+            ),
+            _V(
+                "velocity_correlation_pairs",
+                ("direction", "lag"),
+                "1",
+                "number of cell pairs per realization behind each cvv value",
+            ),
+            constant=("velocity_correlation_pairs",),
         ),
-        Variable("cvv_pairs", ("direction", "lag"), "1", "number of cell pairs per realization behind each cvv value"),
-        Variable("position", (_R, time_dim("snapshot"), "cell", "component"), "a0", "cell position R"),
-        Variable("velocity", (_R, time_dim("snapshot"), "cell", "component"), "a0/t0", "cell velocity V"),
-        Variable("bond_cell", ("bond", "end"), "1", "flat cell index of each end of a bond"),
-        Variable("kappa", (_R, "bond"), "f0/a0", "bond stiffness kappa_ij"),
-        Variable("rest_length", (_R, "bond"), "a0", "bond rest length a0_ij"),
-        Variable("position0", (_R, "cell", "component"), "a0", "equilibrium position (after the epsilon shift)"),
+        _observable(
+            "snapshot",
+            {"positions", "velocity"},
+            lambda s, spec: {"position": _per_cell(s.positions), "velocity": _per_cell(s.velocity)},
+            Times,
+            "every cell's position and velocity",
+            "`{times: [...]}`",
+            _V("position", (_R, time_dim("snapshot"), "cell", "component"), "a0", "cell position R"),
+            _V("velocity", (_R, time_dim("snapshot"), "cell", "component"), "a0/t0", "cell velocity V"),
+        ),
+        _observable(
+            "network",
+            (),
+            _network,
+            None,
+            "the quenched network (bonds, stiffness, rest lengths)",
+            "`true`",
+            _V("bond_cell", ("bond", "end"), "1", "flat cell index of each end of a bond"),
+            _V("bond_stiffness", (_R, "bond"), "f0/a0", "bond stiffness kappa_ij"),
+            _V("bond_rest_length", (_R, "bond"), "a0", "bond rest length a0_ij"),
+            _V("position0", (_R, "cell", "component"), "a0", "equilibrium position (after the epsilon shift)"),
+        ),
     )
 }
 
-OBSERVABLES: dict[str, tuple[str, ...]] = {
-    "row_velocity": ("vx_row",),
-    "order_parameter": ("phi", "Phi"),
-    "traction": ("traction",),
-    "velocity_correlation": ("cvv", "cvv_pairs"),
-    "snapshot": ("position", "velocity"),
-    "network": ("bond_cell", "kappa", "rest_length", "position0"),
+VARIABLES: dict[str, Variable] = {v.name: v for o in OBSERVABLES.values() for v in o.variables}
+
+
+@dataclass(frozen=True)
+class Coordinate:
+    """An index or label coordinate of a dataset dim, declared once.
+
+    ``values(scene)`` gives its values; ``extra`` adds further coordinates along the same dim,
+    as ``(name, values, attrs)``.
+    """
+
+    dim: str
+    values: Callable[[Any], np.ndarray]
+    attrs: dict[str, str]
+    extra: tuple[tuple[str, Callable[[Any], np.ndarray], dict[str, str]], ...] = ()
+
+
+def _lattice(scene):
+    from .lattice import Lattice
+
+    return Lattice(scene.model.N, scene.model.a0)
+
+
+def _index(n) -> Callable[[Any], np.ndarray]:
+    return lambda scene: np.arange(n(scene))
+
+
+COORDINATES: dict[str, Coordinate] = {
+    c.dim: c
+    for c in (
+        Coordinate(
+            "realization",
+            lambda sc: np.arange(sc.run.first_realization, sc.run.first_realization + sc.run.realizations),
+            {"units": "1", "long_name": "global realization index"},
+        ),
+        Coordinate(
+            "row", _index(lambda sc: sc.model.N), {"units": "1", "long_name": "row n, counted from the wound edge"}
+        ),
+        Coordinate(
+            "layer",
+            lambda sc: np.array(sc.observe.traction.layers),
+            {"units": "1", "long_name": "row n of a traction layer"},
+        ),
+        Coordinate("column", _index(lambda sc: sc.model.N), {"units": "1", "long_name": "column m within the row"}),
+        Coordinate(
+            "cell",
+            _index(lambda sc: sc.model.N**2),
+            {"units": "1", "long_name": "flat cell index n * N + m"},
+            extra=(
+                ("cell_row", lambda sc: _lattice(sc).cell_row, {"units": "1", "long_name": "row of the cell"}),
+                ("cell_column", lambda sc: _lattice(sc).cell_column, {"units": "1", "long_name": "column of the cell"}),
+            ),
+        ),
+        Coordinate(
+            "bond",
+            _index(lambda sc: _lattice(sc).n_bonds),
+            {"units": "1", "long_name": "bond index (n * 2 + family) * N + m"},
+        ),
+        Coordinate(
+            "lag",
+            _index(lambda sc: sc.observe.velocity_correlation.max_lag + 1),
+            {"units": "1", "long_name": "lag in cells along Y or in bonds along a diagonal"},
+        ),
+        Coordinate(
+            "component",
+            lambda sc: np.array(["x", "y"]),
+            {"long_name": "vector component: x (along X, away from the wound) or y (along Y)"},
+        ),
+        Coordinate(
+            "direction",
+            lambda sc: np.array(DIRECTIONS),
+            {
+                "long_name": "direction of the correlation: y (cells along Y), diag_p (b bonds, Y increasing) "
+                "or diag_m (a bonds, Y decreasing)"
+            },
+        ),
+        Coordinate(
+            "end",
+            lambda sc: np.array(["upper", "lower"]),
+            {"long_name": "end of a bond: upper (the cell in row n) or lower (the cell in row n + 1)"},
+        ),
+    )
 }
 
 DIRECTIONS = ("y", "diag_p", "diag_m")
@@ -251,10 +515,9 @@ def reference_markdown() -> str:
         "| scene key (observe:) | variable | dims | model units | meaning |",
         "|---|---|---|---|---|",
     ]
-    for key, names in OBSERVABLES.items():
-        for name in names:
-            v = VARIABLES[name]
-            lines.append(f"| `{key}` | `{name}` | {', '.join(v.dims)} | {v.model_units} | {v.long_name} |")
+    for key, o in OBSERVABLES.items():
+        for v in o.variables:
+            lines.append(f"| `{key}` | `{v.name}` | {', '.join(v.dims)} | {v.model_units} | {v.long_name} |")
     return "\n".join(lines) + "\n"
 
 

@@ -8,7 +8,9 @@ that relate sections (observation times against ``t_end``, layers against
 
 from __future__ import annotations
 
+import difflib
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 
 DRIVES = ("ldm", "pm")
@@ -41,8 +43,20 @@ def short(value, limit: int = 60) -> str:
     return text if len(text) <= limit else f"{text[: limit - 3]}... ({len(text)} characters)"
 
 
-def _meta(units: str, doc: str) -> dict:
-    return {"units": units, "doc": doc}
+def did_you_mean(name: str, allowed) -> str:
+    """``"; did you mean 'x'?"`` for the closest of ``allowed``, or ``""``: the hint of every unknown-key error."""
+    close = difflib.get_close_matches(name, [str(a) for a in allowed], n=1)
+    return f"; did you mean '{close[0]}'?" if close else ""
+
+
+def _meta(units: str, doc: str, kind: str = "", allowed: str = "") -> dict:
+    """Field metadata: the scene key's units, meaning, value kind and allowed values.
+
+    ``kind`` is how ``scene`` converts a YAML value ("int", "float", "str", "bool", "kappa",
+    "dt", "times", "ints", "pair"); ``allowed`` is the docs' wording of the valid values. The
+    scene schema and the key tables of docs/scenes.md are generated from these.
+    """
+    return {"units": units, "doc": doc, "kind": kind, "allowed": allowed}
 
 
 def _require(ok: bool, key: str, message: str) -> None:
@@ -54,19 +68,43 @@ def _require(ok: bool, key: str, message: str) -> None:
 class ModelParams:
     """The membrane: lattice, disorder, drive, noise and drag."""
 
-    N: int = field(default=128, metadata=_meta("1", "rows, and cells per row"))
-    a0: float = field(default=1.0, metadata=_meta("a0", "rest length of a bond on the perfect lattice"))
-    c0: float = field(default=10.0, metadata=_meta("f0 t0/a0", "substrate drag coefficient"))
-    F0: float = field(default=1.0, metadata=_meta("f0", "magnitude of the mean active force"))
-    sigma: float = field(default=0.2, metadata=_meta("f0^2 t0", "noise strength: <eta eta> = 2 sigma A_n delta(t)"))
-    xi: float = field(default=5.0, metadata=_meta("1", "decay length of the pm drive, in rows"))
-    drive: str = field(default="ldm", metadata=_meta("", "ldm (row 0 only) or pm (all rows, exp(-n/xi))"))
-    kappa: tuple[float, float] = field(
-        default=(0.25, 0.75), metadata=_meta("f0/a0", "bond stiffness range [kappa_min, kappa_max], uniform")
+    N: int = field(default=128, metadata=_meta("1", "rows, and cells per row", "int", "integer >= 2"))
+    a0: float = field(default=1.0, metadata=_meta("a0", "rest length of a bond on the perfect lattice", "float", "> 0"))
+    c0: float = field(default=10.0, metadata=_meta("f0 t0/a0", "substrate drag coefficient", "float", "> 0"))
+    F0: float = field(default=1.0, metadata=_meta("f0", "magnitude of the mean active force", "float", ">= 0"))
+    sigma: float = field(
+        default=0.2, metadata=_meta("f0^2 t0", "noise strength: <eta eta> = 2 sigma A_n delta(t)", "float", ">= 0")
     )
-    epsilon: float = field(default=0.0, metadata=_meta("a0", "bond-length disorder: equilibrium shifts in [-eps, eps]"))
-    delta: float = field(default=0.025, metadata=_meta("a0", "initial random displacement in [-delta, delta]"))
-    far_edge: str = field(default="free", metadata=_meta("", "free or fixed (row N-1 clamped)"))
+    xi: float = field(
+        default=5.0, metadata=_meta("1", "decay length of the pm drive, in rows (ignored for ldm)", "float", "> 0")
+    )
+    drive: str = field(
+        default="ldm",
+        metadata=_meta("", "ldm: row 0 only; pm: every row, A_n = exp(-n/xi)", "str", ", ".join(DRIVES)),
+    )
+    kappa: tuple[float, float] = field(
+        default=(0.25, 0.75),
+        metadata=_meta(
+            "f0/a0",
+            "stiffness, uniform on [min, max]; a number or equal bounds = homogeneous",
+            "kappa",
+            "number, or [min, max] with 0 <= min <= max",
+        ),
+    )
+    epsilon: float = field(
+        default=0.0,
+        metadata=_meta(
+            "a0", "equilibrium shifts uniform on [-epsilon, epsilon] per component", "float", "0 <= epsilon < a0/2"
+        ),
+    )
+    delta: float = field(
+        default=0.025,
+        metadata=_meta("a0", "initial random displacement, uniform on [-delta, delta]", "float", ">= 0"),
+    )
+    far_edge: str = field(
+        default="free",
+        metadata=_meta("", "row N-1 free, or clamped at its initial position", "str", ", ".join(FAR_EDGES)),
+    )
 
     def __post_init__(self) -> None:
         _require(
@@ -121,16 +159,38 @@ class ModelParams:
 class RunParams:
     """How long, how finely and how many realizations."""
 
-    t_end: float = field(default=1000.0, metadata=_meta("t0", "duration of the run"))
-    dt: float = field(default=0.1, metadata=_meta("t0", "time step"))
-    integrator: str = field(default="euler", metadata=_meta("", "euler (Euler-Maruyama) or heun (stochastic Heun)"))
-    precision: str = field(default="float64", metadata=_meta("", "float64 or float32 state and kernels"))
-    realizations: int = field(default=8, metadata=_meta("1", "number of disorder/noise realizations"))
-    seed: int = field(default=2012, metadata=_meta("1", "seed of every random stream"))
-    first_realization: int = field(
-        default=0, metadata=_meta("1", "global index of the first realization (realization r is the same in any batch)")
+    t_end: float = field(
+        default=1000.0,
+        metadata=_meta("t0", "duration", "float", ">= 0, a whole number of steps, fewer than 2**53 of them"),
     )
-    allow_unstable_dt: bool = field(default=False, metadata=_meta("", "accept dt above c0/(4 kappa_max)"))
+    dt: float | str = field(
+        default=0.1,
+        metadata=_meta(
+            "t0",
+            "time step; `auto` chooses dt and integrator (docs/speed_accuracy.md)",
+            "dt",
+            "> 0 and <= c0/(4 kappa_max), or `auto`",
+        ),
+    )
+    tolerance: float = field(
+        default=1e-2,
+        metadata=_meta("1", "relative error allowed on the drift velocity", "float", "> 0, only with `dt: auto`"),
+    )
+    integrator: str = field(
+        default="euler", metadata=_meta("", "Euler-Maruyama or stochastic Heun", "str", ", ".join(INTEGRATORS))
+    )
+    precision: str = field(
+        default="float64", metadata=_meta("", "precision of state and kernels", "str", ", ".join(PRECISIONS))
+    )
+    realizations: int = field(default=8, metadata=_meta("1", "realizations advanced together", "int", ">= 1"))
+    seed: int = field(default=2012, metadata=_meta("1", "seed of all random streams", "int", "integer >= 0"))
+    first_realization: int = field(
+        default=0,
+        metadata=_meta("1", "global index of the first realization (the same in any batch)", "int", "integer >= 0"),
+    )
+    allow_unstable_dt: bool = field(
+        default=False, metadata=_meta("", "accept dt above the bound c0/(4 kappa_max)", "bool", "true, false")
+    )
 
     def __post_init__(self) -> None:
         _require(
@@ -138,7 +198,6 @@ class RunParams:
             "run.t_end",
             f"must be a number >= 0, got {short(self.t_end)}",
         )
-        _require(math.isfinite(self.dt) and self.dt > 0, "run.dt", f"must be a number > 0, got {short(self.dt)}")
         _require(
             self.integrator in INTEGRATORS,
             "run.integrator",
@@ -165,6 +224,14 @@ class RunParams:
             "run.realizations",
             f"first_realization + realizations - 1 = {last} exceeds the largest realization index 2**63 - 1",
         )
+        _require(
+            math.isfinite(self.tolerance) and self.tolerance > 0,
+            "run.tolerance",
+            f"must be a number > 0, got {short(self.tolerance)}",
+        )
+        if self.auto_dt:  # chosen later (membrane_nb.autodt); the checks below need a number
+            return
+        _require(math.isfinite(self.dt) and self.dt > 0, "run.dt", f"must be a number > 0, got {short(self.dt)}")
         steps = self.t_end / self.dt
         _require(
             steps < 2**53,
@@ -178,51 +245,146 @@ class RunParams:
         )
 
     @property
+    def auto_dt(self) -> bool:
+        """True for ``dt: auto`` before the time step is chosen (such a scene cannot run)."""
+        return self.dt == "auto"
+
+    @property
     def n_steps(self) -> int:
         return int(round(self.t_end / self.dt))
 
     def step_of(self, t: float, key: str) -> int:
         """Step index of time ``t``; a time that is not a whole number of steps is an error."""
+        if self.auto_dt:
+            raise ValueError("run.dt is auto: choose it first (membrane_nb.autodt.choose)")
         s = t / self.dt
         _require(abs(s - round(s)) < 1e-6, key, f"time {t:g} is not a whole number of steps of dt = {self.dt:g}")
         return int(round(s))
 
 
+_TIMES = _meta("t0", "observation times", "times", "whole numbers of steps in [0, t_end]")
+
+
+def _every(key: str, every: float, t_end: float, dt: float) -> tuple[float, ...]:
+    """Observation times 0, every, 2 every, ... up to t_end, each rounded to a whole step of dt."""
+    if not every > 0:
+        raise SceneError(f"{key}: must be a number > 0, got {short(every)}")
+    if every < dt:
+        # times are rounded to whole steps: a shorter interval would only repeat them
+        raise SceneError(f"{key}: must be at least run.dt = {dt:g}, got {short(every)}")
+    n = int(math.floor(t_end / every + 1e-9))
+    if n + 1 > MAX_TIMES:
+        raise SceneError(
+            f"{key}: gives {n + 1} observation times up to t_end = {t_end:g}; at most {MAX_TIMES} are allowed"
+        )
+    return tuple(round(k * every / dt) * dt for k in range(n + 1))
+
+
 @dataclass(frozen=True)
 class Times:
-    """Observation times of one observable [t0]."""
+    """The scene entry of an observable recorded at observation times [t0].
 
-    times: tuple[float, ...]
+    Subclasses add keys (fields with ``_meta``); ``build`` turns the converted entry into the
+    spec and ``check`` relates it to the model once the whole scene is known.
+    """
+
+    times: tuple[float, ...] = field(default=(), metadata=_TIMES)
+
+    @classmethod
+    def build(cls, entry: dict, run: RunParams, key: str) -> Times:
+        """The spec from its converted scene entry (``observe.<key>``)."""
+        return cls(**entry)
+
+    def check(self, model: ModelParams, key: str) -> None:
+        """Checks against the model (``key`` is ``observe.<name>``); none for plain times."""
 
 
 @dataclass(frozen=True)
 class OrderParameterSpec(Times):
-    zero_below: float | None = None  # the paper's "-V_X < 1e-14 set to zero" rule; off by default
+    every: float | None = field(
+        default=None,
+        metadata=_meta("t0", "observe at t = 0, every, 2 every, ... (instead of times)", "float", ">= run.dt"),
+    )
+    zero_below: float | None = field(
+        default=None,
+        metadata=_meta(
+            "a0/t0", "the paper's rule: cells with -V_X below it get V = 0 (off by default)", "float", "a number"
+        ),
+    )
+
+    @classmethod
+    def build(cls, entry: dict, run: RunParams, key: str) -> OrderParameterSpec:
+        if "every" in entry and "times" in entry:
+            raise SceneError(f"{key}: give either every or times, not both")
+        every = entry.get("every")
+        if every is None:
+            return cls(**entry)
+        # with dt: auto the times are multiples of every until dt is chosen (autodt reads every)
+        times = _every(f"{key}.every", every, run.t_end, every if run.auto_dt else run.dt)
+        return cls(times=times, every=every, zero_below=entry.get("zero_below"))
 
 
 @dataclass(frozen=True)
 class TractionSpec(Times):
-    layers: tuple[int, ...] = ()
+    layers: tuple[int, ...] = field(default=(), metadata=_meta("1", "rows to record", "ints", "rows in [0, N)"))
+
+    def check(self, model: ModelParams, key: str) -> None:
+        _require(len(self.layers) > 0, f"{key}.layers", "must list at least one layer")
+        for i, n in enumerate(self.layers):
+            _require(0 <= n < model.N, f"{key}.layers", f"layer {n} is outside [0, N = {model.N})")
+            _require(n not in self.layers[:i], f"{key}.layers", f"layer {n} is listed twice")
 
 
 @dataclass(frozen=True)
 class CorrelationSpec(Times):
-    rows: tuple[int, int] = (0, 0)
-    max_lag: int = 0
+    rows: tuple[int, int] = field(
+        default=(0, 0),
+        metadata=_meta("1", "the strip of rows, both included", "pair", "[first, last], 0 <= first <= last < N"),
+    )
+    max_lag: int = field(default=0, metadata=_meta("1", "largest lag", "int", "integer in [0, N)"))
+
+    @classmethod
+    def build(cls, entry: dict, run: RunParams, key: str) -> CorrelationSpec:
+        for k in ("rows", "max_lag"):
+            if k not in entry:
+                raise SceneError(f"{key}.{k}: required")
+        return cls(**entry)
+
+    def check(self, model: ModelParams, key: str) -> None:
+        lo, hi = self.rows
+        _require(
+            0 <= lo <= hi < model.N,
+            f"{key}.rows",
+            f"must be [first, last] with 0 <= first <= last < N = {model.N}, got {list(self.rows)}",
+        )
+        _require(
+            0 <= self.max_lag < model.N,
+            f"{key}.max_lag",
+            f"must be an integer in [0, N = {model.N}), got {self.max_lag}",
+        )
 
 
 @dataclass(frozen=True, kw_only=True)
 class ObserveParams:
-    """What to record. ``None`` means the observable is not computed at all."""
+    """What to record: the requested observables and how velocities are measured.
 
-    row_velocity: Times | None = None
-    order_parameter: OrderParameterSpec | None = None
-    traction: TractionSpec | None = None
-    velocity_correlation: CorrelationSpec | None = None
-    snapshot: Times | None = None
-    network: bool = False
-    velocity: str = "drift"
-    piv_interval: float = 1.0
+    ``requested`` maps the scene key of each requested observable (see
+    :data:`membrane_nb.observables.OBSERVABLES`) to its spec (a :class:`Times`) or to True for
+    one without times (``network``). An observable that is not requested is not computed at
+    all; ``observe.<key>`` reads its spec, or None (False for ``network``).
+    """
+
+    requested: Mapping[str, Times | bool] = field(default_factory=dict)
+    velocity: str = field(
+        default="drift",
+        metadata=_meta("", "which velocity the observables use", "str", ", ".join(VELOCITIES)),
+    )
+    piv_interval: float = field(
+        default=1.0,
+        metadata=_meta(
+            "t0", "tau of the PIV velocity (R(t) - R(t - tau)) / tau", "float", "> 0, a whole number of steps"
+        ),
+    )
 
     def __post_init__(self) -> None:
         _require(
@@ -236,14 +398,24 @@ class ObserveParams:
             f"must be a number > 0, got {short(self.piv_interval)}",
         )
 
+    def __getattr__(self, name: str):
+        if name.startswith("__"):
+            raise AttributeError(name)
+        spec = self.__dict__.get("requested", {}).get(name)
+        return spec if spec is not None else (False if name == "network" else None)
+
+    def spec(self, name: str) -> Times | bool | None:
+        """The requested spec of observable ``name`` (None if not requested)."""
+        return self.requested.get(name)
+
     @property
     def records_nothing(self) -> bool:
         """True when no observable is requested (a run would record nothing)."""
-        return not self.timed() and not self.network
+        return not self.requested
 
     def timed(self) -> dict[str, Times]:
         """The requested observables that have observation times, by name."""
-        return {f.name: getattr(self, f.name) for f in fields(self) if isinstance(getattr(self, f.name), Times)}
+        return {k: v for k, v in self.requested.items() if isinstance(v, Times)}
 
 
 @dataclass(frozen=True)
@@ -263,7 +435,7 @@ class Scene:
 
     def __post_init__(self) -> None:
         m, r, o = self.model, self.run, self.observe
-        if r.dt > m.dt_bound and not r.allow_unstable_dt:
+        if not r.auto_dt and r.dt > m.dt_bound and not r.allow_unstable_dt:
             raise SceneError(
                 f"run.dt: {r.dt:g} exceeds the stability bound c0/(4 kappa_max) = {m.dt_bound:g}; "
                 "use a smaller dt or set run.allow_unstable_dt: true"
@@ -277,6 +449,8 @@ class Scene:
             seen: dict[int, float] = {}
             for t in spec.times:
                 _require(0 <= t <= r.t_end, key, f"time {t:g} is outside [0, t_end = {r.t_end:g}]")
+                if r.auto_dt:
+                    continue
                 s = r.step_of(t, key)
                 if s in seen:
                     raise SceneError(
@@ -292,23 +466,12 @@ class Scene:
                         key,
                         f"time {t:g} is earlier than observe.piv_interval = {o.piv_interval:g}",
                     )
-        if o.velocity == "piv":
+        if o.velocity == "piv" and not r.auto_dt:
             r.step_of(o.piv_interval, "observe.piv_interval")
-        if o.traction is not None:
-            _require(len(o.traction.layers) > 0, "observe.traction.layers", "must list at least one layer")
-            for i, n in enumerate(o.traction.layers):
-                _require(0 <= n < m.N, "observe.traction.layers", f"layer {n} is outside [0, N = {m.N})")
-                _require(n not in o.traction.layers[:i], "observe.traction.layers", f"layer {n} is listed twice")
-        c = o.velocity_correlation
-        if c is not None:
-            lo, hi = c.rows
-            _require(
-                0 <= lo <= hi < m.N,
-                "observe.velocity_correlation.rows",
-                f"must be [first, last] with 0 <= first <= last < N = {m.N}, got {list(c.rows)}",
-            )
-            _require(
-                0 <= c.max_lag < m.N,
-                "observe.velocity_correlation.max_lag",
-                f"must be an integer in [0, N = {m.N}), got {c.max_lag}",
-            )
+        for name, spec in o.timed().items():
+            spec.check(m, f"observe.{name}")
+
+
+def section_schema(cls) -> dict:
+    """The scene keys of one dataclass: field name -> value kind, for the fields that are keys."""
+    return {f.name: f.metadata["kind"] for f in fields(cls) if f.metadata.get("kind")}

@@ -2,7 +2,7 @@
 
 A scene has three sections, ``model``, ``run`` and ``observe``; their keys
 are the public interface (see ``docs/scenes.md``). The raw YAML is checked
-against :data:`SCHEMA` before it becomes dataclasses: unknown keys are errors
+against :func:`schema` before it becomes dataclasses: unknown keys are errors
 with a suggestion, numbers written in a form that PyYAML reads as a string
 (``1e-3``) are taken as the number meant, and every error is one line that
 starts with the dotted key.
@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import difflib
 import math
 import numbers
 from collections.abc import Mapping
@@ -25,64 +24,21 @@ import yaml
 
 from .params import (
     MAX_MAGNITUDE,
-    MAX_TIMES,
-    CorrelationSpec,
     ModelParams,
     ObserveParams,
-    OrderParameterSpec,
     RunParams,
     Scene,
     SceneError,
-    Times,
-    TractionSpec,
+    did_you_mean,
+    section_schema,
     short,
 )
 
 DEFAULT_SCENE = "demo"
 
-# value kinds: "int", "float", "str", "bool", "kappa", "times", "ints", "pair"
-SCHEMA: dict[str, dict[str, Any]] = {
-    "model": {
-        "N": "int",
-        "a0": "float",
-        "c0": "float",
-        "F0": "float",
-        "sigma": "float",
-        "xi": "float",
-        "drive": "str",
-        "kappa": "kappa",
-        "epsilon": "float",
-        "delta": "float",
-        "far_edge": "str",
-    },
-    "run": {
-        "t_end": "float",
-        "dt": "dt",
-        "tolerance": "float",
-        "integrator": "str",
-        "precision": "str",
-        "realizations": "int",
-        "seed": "int",
-        "first_realization": "int",
-        "allow_unstable_dt": "bool",
-    },
-    "observe": {
-        "row_velocity": {"times": "times"},
-        "order_parameter": {"every": "float", "times": "times", "zero_below": "float"},
-        "traction": {"layers": "ints", "times": "times"},
-        "velocity_correlation": {"rows": "pair", "times": "times", "max_lag": "int"},
-        "snapshot": {"times": "times"},
-        "network": "bool",
-        "velocity": "str",
-        "piv_interval": "float",
-    },
-}
-
 
 def _unknown(key: str, name: str, allowed) -> SceneError:
-    close = difflib.get_close_matches(name, list(allowed), n=1)
-    hint = f"; did you mean '{close[0]}'?" if close else ""
-    return SceneError(f"{key}: unknown key{hint} (allowed: {', '.join(allowed)})")
+    return SceneError(f"{key}: unknown key{did_you_mean(name, allowed)} (allowed: {', '.join(allowed)})")
 
 
 def _number(key: str, v: Any, kind: str) -> float | int:
@@ -189,60 +145,63 @@ def _check(raw: Any, schema: Mapping[str, Any], prefix: str) -> dict:
     return out
 
 
-def _every(key: str, every: float, t_end: float, dt: float) -> tuple[float, ...]:
-    if not every > 0:
-        raise SceneError(f"{key}: must be a number > 0, got {short(every)}")
-    if every < dt:
-        # times are rounded to whole steps: a shorter interval would only repeat them
-        raise SceneError(f"{key}: must be at least run.dt = {dt:g}, got {short(every)}")
-    n = int(math.floor(t_end / every + 1e-9))
-    if n + 1 > MAX_TIMES:
-        raise SceneError(
-            f"{key}: gives {n + 1} observation times up to t_end = {t_end:g}; at most {MAX_TIMES} are allowed"
-        )
-    return tuple(round(k * every / dt) * dt for k in range(n + 1))
+def schema() -> dict[str, dict]:
+    """Every scene key: section -> key -> value kind, or -> the keys of an ``observe`` entry.
+
+    ``model`` and ``run`` are the fields of :class:`ModelParams` and :class:`RunParams`;
+    ``observe`` has one entry per registered observable (the fields of its spec, or "bool"),
+    then the velocity settings of :class:`ObserveParams`.
+    """
+    from .observables import OBSERVABLES
+
+    observe = {k: section_schema(o.spec) if o.spec else "bool" for k, o in OBSERVABLES.items()}
+    return {
+        "model": section_schema(ModelParams),
+        "run": section_schema(RunParams),
+        "observe": {**observe, **section_schema(ObserveParams)},
+    }
+
+
+def __getattr__(name: str):
+    if name == "SCHEMA":  # the schema as it is now (observables may be registered after import)
+        return schema()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def _observe(conv: dict, run: RunParams) -> ObserveParams:
+    """The ``observe`` section from its converted mapping: each requested entry built by its spec."""
+    from .observables import OBSERVABLES
+
+    settings = {k: v for k, v in conv.items() if k not in OBSERVABLES}
+    requested: dict = {}
+    for key, entry in conv.items():
+        o = OBSERVABLES.get(key)
+        if o is None:
+            continue
+        if o.spec is None:
+            if entry:
+                requested[key] = True
+        else:
+            requested[key] = o.spec.build(entry, run, f"observe.{key}")
+    return ObserveParams(requested=requested, **settings)
 
 
 def _build(raw: dict, name: str) -> Scene:
-    conv = _check(raw, SCHEMA, "")
+    conv = _check(raw, schema(), "")
     run_raw = conv.get("run", {})
-    if run_raw.get("dt") == "auto":
-        from .autodt import choose
-
-        resolved, note = choose(raw, _build)
-        scene = _build(resolved, name)
-        return dataclasses.replace(scene, dt_auto=note)
-    if "tolerance" in run_raw:
+    if "tolerance" in run_raw and run_raw.get("dt") != "auto":
         raise SceneError("run.tolerance: only used with run.dt: auto")
     model = ModelParams(**conv.get("model", {}))
-    run = RunParams(**conv.get("run", {}))
-    obs = dict(conv.get("observe", {}))
-    if "row_velocity" in obs:
-        obs["row_velocity"] = Times(times=obs["row_velocity"].get("times", ()))
-    if "snapshot" in obs:
-        obs["snapshot"] = Times(times=obs["snapshot"].get("times", ()))
-    if "order_parameter" in obs:
-        spec = obs["order_parameter"]
-        if "every" in spec and "times" in spec:
-            raise SceneError("observe.order_parameter: give either every or times, not both")
-        if "every" in spec:
-            times = _every("observe.order_parameter.every", spec["every"], run.t_end, run.dt)
-        else:
-            times = spec.get("times", ())
-        zb = spec.get("zero_below")
-        obs["order_parameter"] = OrderParameterSpec(times=times, zero_below=zb)
-    if "traction" in obs:
-        spec = obs["traction"]
-        obs["traction"] = TractionSpec(times=spec.get("times", ()), layers=spec.get("layers", ()))
-    if "velocity_correlation" in obs:
-        spec = obs["velocity_correlation"]
-        for k in ("rows", "max_lag"):
-            if k not in spec:
-                raise SceneError(f"observe.velocity_correlation.{k}: required")
-        obs["velocity_correlation"] = CorrelationSpec(
-            times=spec.get("times", ()), rows=spec["rows"], max_lag=spec["max_lag"]
-        )
-    observe = ObserveParams(**obs)
+    run = RunParams(**run_raw)
+    observe = _observe(conv.get("observe", {}), run)
+    if run.auto_dt:
+        from .autodt import choose
+
+        dt, integrator, note = choose(Scene(model=model, run=run, observe=observe, name=name))
+        resolved = copy.deepcopy(raw)
+        resolved["run"] = {**resolved["run"], "dt": dt, **({"integrator": integrator} if integrator else {})}
+        resolved["run"].pop("tolerance", None)
+        return dataclasses.replace(_build(resolved, name), dt_auto=note)
     text = yaml.safe_dump(raw, sort_keys=False, default_flow_style=None)
     return Scene(model=model, run=run, observe=observe, name=name, text=text)
 
@@ -255,10 +214,9 @@ def builtin_names() -> list[str]:
 
 def _no_builtin(name: str) -> SceneError:
     names = builtin_names()
-    close = difflib.get_close_matches(name, names, n=1)
-    hint = f"; did you mean '{close[0]}'?" if close else ""
     return SceneError(
-        f"scene: {short(name)} is neither a file nor a built-in scene{hint} (built-in: {', '.join(names)})"
+        f"scene: {short(name)} is neither a file nor a built-in scene{did_you_mean(name, names)} "
+        f"(built-in: {', '.join(names)})"
     )
 
 
@@ -424,11 +382,12 @@ def parse_assignment(text: str) -> tuple[str, Any]:
 
 
 def _bare_key(name: str) -> str:
-    hits = [sec for sec, keys in SCHEMA.items() if name in keys]
+    keys_of = schema()
+    hits = [sec for sec, keys in keys_of.items() if name in keys]
     if len(hits) == 1:
         return f"{hits[0]}.{name}"
-    allowed = [k for keys in SCHEMA.values() for k in keys]
-    raise _unknown(name, name, list(SCHEMA) + allowed)
+    allowed = [k for keys in keys_of.values() for k in keys]
+    raise _unknown(name, name, list(keys_of) + allowed)
 
 
 def apply_overrides(raw: dict, overrides: Mapping[str, Any]) -> dict:
@@ -438,29 +397,30 @@ def apply_overrides(raw: dict, overrides: Mapping[str, Any]) -> dict:
     replaces it; a key below a value (``model.N.x``) is an error.
     """
     raw = copy.deepcopy(raw)
+    keys_of = schema()
     spelled: dict[str, str] = {}
     for dotted, value in overrides.items():
         value = plain(value)
         given = dotted = str(dotted)
-        if "." not in dotted and dotted not in SCHEMA:
+        if "." not in dotted and dotted not in keys_of:
             dotted = _bare_key(dotted)
         if dotted in spelled:
             raise SceneError(f"{dotted}: set twice (as {spelled[dotted]} and as {given[:80]}); set it once")
         spelled[dotted] = given
         parts = dotted.split(".")
-        schema: Any = SCHEMA
+        node_schema: Any = keys_of
         node = raw
         for i, part in enumerate(parts):
             key = ".".join(parts[: i + 1])
-            if not isinstance(schema, dict):
+            if not isinstance(node_schema, dict):
                 parent = ".".join(parts[:i])
                 raise SceneError(f"{key[:80]}: {parent} is a value, not a section; set it as {parent}=VALUE")
-            if part not in schema:
-                raise _unknown(key, part, schema)
-            schema = schema[part]
+            if part not in node_schema:
+                raise _unknown(key, part, node_schema)
+            node_schema = node_schema[part]
             if i == len(parts) - 1:
-                if isinstance(schema, dict) and not (value is None or value is True or isinstance(value, dict)):
-                    keys = ", ".join(schema)
+                if isinstance(node_schema, dict) and not (value is None or value is True or isinstance(value, dict)):
+                    keys = ", ".join(node_schema)
                     raise SceneError(
                         f"{key}: is a section; set one of its keys ({key}.KEY=VALUE with KEY in {keys}) "
                         f"or give a mapping, got {short(value)}"
@@ -514,6 +474,76 @@ def load_scene(
 def require_observables(scene: Scene) -> Scene:
     """Refuse a scene that would record nothing (an empty ``observe`` section)."""
     if scene.observe.records_nothing:
-        keys = ", ".join(SCHEMA["observe"])
+        keys = ", ".join(schema()["observe"])
         raise SceneError(f"observe: nothing to record; ask for at least one observable ({keys}; docs/scenes.md)")
     return scene
+
+
+def _default(f) -> str:
+    v = f.default
+    if v is None or v is dataclasses.MISSING:
+        return ""
+    if isinstance(v, bool):
+        return str(v).lower()
+    if isinstance(v, tuple):
+        return f"[{', '.join(str(x) for x in v)}]"
+    return str(v)
+
+
+KEYS_BEGIN = "<!-- scene keys: generated by python -m membrane_nb.scene, do not edit -->"
+KEYS_END = "<!-- end of the generated scene keys -->"
+
+
+def keys_markdown() -> str:
+    """The key tables of docs/scenes.md, from the fields of ``params`` and the observable registry."""
+    from . import observables as obs
+
+    lines = [KEYS_BEGIN, ""]
+    for section, cls in (("model", ModelParams), ("run", RunParams)):
+        lines += [f"## {section}", "", "| key | default | units | allowed | meaning |", "|---|---|---|---|---|"]
+        for f in dataclasses.fields(cls):
+            md = f.metadata
+            units = "" if md["units"] in ("", "1") and md["kind"] in ("str", "bool") else md["units"]
+            lines.append(f"| `{f.name}` | {_default(f)} | {units} | {md['allowed']} | {md['doc']} |")
+        lines.append("")
+    lines += [
+        "## observe",
+        "",
+        "Every entry is optional; only what is listed is computed, and only at its times. Times must be",
+        "whole numbers of steps within [0, t_end].",
+        "",
+        "| key | form | meaning | variables (dims) |",
+        "|---|---|---|---|",
+    ]
+    for key, o in obs.OBSERVABLES.items():
+        variables = ", ".join(f"`{v.name}` ({', '.join(v.dims)})" for v in o.variables)
+        lines.append(f"| `{key}` | {o.form} | {o.doc} | {variables} |")
+    for f in dataclasses.fields(ObserveParams):
+        md = f.metadata
+        if md.get("kind"):
+            lines.append(f"| `{f.name}` | {md['allowed']} (default {_default(f)}) | {md['doc']} | |")
+    lines += ["", "Keys of the observe entries:", ""]
+    lines += ["| entry | key | units | allowed | meaning |", "|---|---|---|---|---|"]
+    for key, o in obs.OBSERVABLES.items():
+        for g in dataclasses.fields(o.spec) if o.spec else ():
+            md = g.metadata
+            lines.append(f"| `{key}` | `{g.name}` | {md['units']} | {md['allowed']} | {md['doc']} |")
+    lines += ["", KEYS_END]
+    return "\n".join(lines) + "\n"
+
+
+def _replace_keys(text: str) -> str:
+    """``text`` (docs/scenes.md) with its generated block replaced by :func:`keys_markdown`."""
+    head, rest = text.split(KEYS_BEGIN, 1)
+    _, tail = rest.split(KEYS_END + "\n", 1)
+    return head + keys_markdown() + tail
+
+
+if __name__ == "__main__":
+    import sys
+
+    doc = Path(sys.argv[1]) if len(sys.argv) > 1 else None
+    if doc is None:
+        print(keys_markdown(), end="")
+    else:  # python -m membrane_nb.scene docs/scenes.md: rewrite the block in place
+        doc.write_text(_replace_keys(doc.read_text()))

@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
+from .units import convert
+
 
 def mean_sem(da: xr.DataArray, dim: str = "realization") -> xr.Dataset:
     """Mean and standard error of the mean over ``dim``.
@@ -71,7 +73,7 @@ def traction_moments(ds: xr.Dataset, over: tuple[str, ...] = ("realization", "co
     return out
 
 
-def fit_Phi(ds: xr.Dataset) -> xr.Dataset:
+def fit_order_parameter(ds: xr.Dataset) -> xr.Dataset:
     """Power-law fit of the realization-mean Phi(t) at every sweep point.
 
     Returns
@@ -80,7 +82,7 @@ def fit_Phi(ds: xr.Dataset) -> xr.Dataset:
     ``sqrt_slope`` s of Phi = s t^(1/2), over the dims other than
     realization and time (see :func:`power_law_fit`).
     """
-    Phi = ds["Phi"].mean("realization")
+    Phi = ds["order_parameter"].mean("realization")
     tdim = "t_order_parameter"
     t = Phi[tdim].values
 
@@ -99,34 +101,37 @@ def fit_Phi(ds: xr.Dataset) -> xr.Dataset:
 
 
 def summary_lines(ds: xr.Dataset) -> list[str]:
-    """A few human-readable lines about a run dataset."""
+    """A few human-readable lines about a run dataset (physical units in brackets, see ``units``)."""
     lines = []
     R = ds.sizes.get("realization", 0)
     lines.append(f"scene {ds.attrs.get('scene_name', '?')}: {R} realizations, drive {ds.attrs.get('drive', '?')}")
-    if "Phi" in ds:
-        Phi = ds["Phi"].mean("realization")
+    if "order_parameter" in ds:
+        Phi = ds["order_parameter"].mean("realization")
         fit = power_law_fit(Phi[Phi.dims[0]].values, Phi.values)
         lines.append(
             f"Phi(t) ~ A t^b: b = {fit['exponent']:.3f}, A = {fit['prefactor']:.4g}; "
             f"Phi = s t^(1/2) with s = {fit['sqrt_slope']:.4g} per t0^(1/2); Phi(t_end) = {float(Phi[-1]):.4f}"
         )
-    if "vx_row" in ds:
-        v = -ds["vx_row"].mean("realization")
+    if "row_velocity" in ds:
+        v = -ds["row_velocity"].mean("realization")
+        deep = min(10, v.sizes["row"] - 1)
         for t in v[v.dims[0]].values:
             row = v.sel({v.dims[0]: t})
+            edge, unit = convert(float(row[0]), "a0/t0")
             lines.append(
-                f"-<V_X> at t = {t:g}: row 0 {float(row[0]):.4g}, row 10 {float(row[min(10, row.size - 1)]):.4g}"
+                f"-<V_X> at t = {t:g}: row 0 {float(row[0]):.4g} ({edge:.3g} {unit}), row {deep} {float(row[deep]):.4g}"
             )
     if "traction" in ds:
         tr = ds["traction"]
         for layer in tr.layer.values:
             x = tr.sel(layer=layer)
+            mean_x = float(x.sel(component="x").mean())
             lines.append(
-                f"traction layer {layer}: <T_X> = {float(x.sel(component='x').mean()):.3g}, "
+                f"traction layer {layer}: <T_X> = {mean_x:.3g} ({convert(mean_x, 'f0', traction=True)[0]:.3g} Pa), "
                 f"std T_X = {float(x.sel(component='x').std()):.3g}, std T_Y = {float(x.sel(component='y').std()):.3g}"
             )
-    if "cvv" in ds:
-        c = ds["cvv"]
+    if "velocity_correlation" in ds:
+        c = ds["velocity_correlation"]
         for t in c[c.dims[0]].values:
             cy = c.sel({c.dims[0]: t})
             lines.append(
@@ -134,8 +139,11 @@ def summary_lines(ds: xr.Dataset) -> list[str]:
                 f"diag_p lag1 {float(cy.sel(direction='diag_p')[1]):.3f}"
             )
     if "stats_bond_updates_per_second" in ds.attrs:
+        compile_s = ds.attrs.get("stats_compile_seconds")
         lines.append(
-            f"kernel throughput {ds.attrs['stats_bond_updates_per_second']:.3g} bond-updates/s, "
-            f"wall {ds.attrs['stats_wall_seconds']:.2f} s"
+            f"kernel throughput {ds.attrs['stats_bond_updates_per_second']:.3g} bond-updates/s "
+            f"({ds.attrs['stats_kernel_seconds']:.2f} s stepping"
+            + (f", {compile_s:.2f} s compiling or loading kernels" if compile_s is not None else "")
+            + f"), wall {ds.attrs['stats_wall_seconds']:.2f} s"
         )
     return lines

@@ -84,7 +84,7 @@ SWEEP = {
 }
 
 # dataset attributes that describe the physics; the rest (versions, history) may change freely
-PHYSICS_ATTRS = ("seed", "drive", "integrator", "precision", "dt", "velocity_definition", "phi_zero_below")
+PHYSICS_ATTRS = ("seed", "drive", "integrator", "precision", "dt", "velocity_definition", "order_parameter_zero_below")
 
 
 def _small_overrides(name: str) -> dict:

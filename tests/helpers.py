@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from membrane_nb.engine import Ensemble
 from membrane_nb.kernels._jit import kernel_errstate
-from membrane_nb.kernels.counter_rng import fill_normal_pairs
+from membrane_nb.kernels.counter_rng import normal_pair
 
 
 def cells(a: np.ndarray) -> np.ndarray:
@@ -24,6 +25,20 @@ def per_bond(x, R: int, B: int) -> np.ndarray:
     if isinstance(x, np.ndarray):
         return x.reshape(R, -1).astype(np.float64)
     return np.full((R, B), float(x))
+
+
+@numba.njit
+def fill_normal_pairs(key, counter0, out):
+    """out[i, 0], out[i, 1] = normal_pair(key, counter0 + i); out is (n, 2) float64.
+
+    The stream's normals by their definition (one ``normal_pair`` per counter), for comparing
+    with what the kernels draw row by row.
+    """
+    c0 = np.uint64(counter0)
+    for i in range(out.shape[0]):
+        z0, z1 = normal_pair(key, c0 + np.uint64(i))
+        out[i, 0] = z0
+        out[i, 1] = z1
 
 
 def engine_normals(ens: Ensemble, r: int, step: int) -> np.ndarray:

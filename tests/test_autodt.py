@@ -26,7 +26,7 @@ CASE = {
 
 def _observables(raw):
     res = Ensemble(load_scene(raw)).run()
-    return res.data["vx_row"], res.data["traction"]
+    return res.data["row_velocity"], res.data["traction"]
 
 
 @pytest.mark.parametrize("tol", [1e-2, 1e-3])
@@ -62,3 +62,24 @@ def test_the_choice_is_recorded_and_tolerance_needs_auto():
     assert "chose" in ds.attrs["dt_auto"] and "tolerance 0.01" in ds.attrs["dt_auto"]
     with pytest.raises(SceneError, match="run.tolerance: only used with run.dt: auto"):
         load_scene({**CASE, "run": {**CASE["run"], "dt": 0.1, "tolerance": 1e-2}})
+
+
+def test_membrane_nb_run_chooses_dt_once(tmp_path, monkeypatch):
+    """The command line loads the scene once: one pilot per run (it ran twice, once in cli and once in api)."""
+    import yaml
+
+    from membrane_nb import autodt
+    from membrane_nb.cli import main
+
+    calls = []
+    real = autodt.choose
+
+    def counted(scene):
+        calls.append(scene.name)
+        return real(scene)
+
+    monkeypatch.setattr(autodt, "choose", counted)
+    small = {**CASE, "run": {**CASE["run"], "t_end": 20.0}, "observe": {"row_velocity": {"times": [20.0]}}}
+    (tmp_path / "auto.yaml").write_text(yaml.safe_dump(small))
+    assert main(["run", str(tmp_path / "auto.yaml"), "-o", str(tmp_path / "auto.nc")]) == 0
+    assert calls == ["auto"]

@@ -42,8 +42,7 @@ _SI = {
     "f0^2 t0": ("N^2 s", F0_N**2 * T0_S),
 }
 _ALLOWED_WARNINGS = (
-    r"WARN: \(2\.3\): variable Phi: variable clash"
-    r"|WARN: \(5\): variable (component|direction|end): Possible incorrect declaration of a coordinate variable\."
+    r"WARN: \(5\): variable (component|direction|end): Possible incorrect declaration of a coordinate variable\."
 )
 _EVERY_OBSERVABLE = {
     "row_velocity": {"times": [0.5, 1.0]},
@@ -139,8 +138,8 @@ def _assert_passes(cf, tables, path):
     for m in messages:
         print("   ", m)
     assert counts["FATAL"] == 0 and counts["ERROR"] == 0, messages
-    # the warnings that remain are documented in docs/model.md: phi and Phi differ only by case (2.3), and
-    # the string labels component, direction, end share their dimension's name, like every xarray index (5)
+    # the warnings that remain are documented in docs/model.md: the string labels component, direction
+    # and end share their dimension's name, like every xarray index (5)
     for m in messages:
         assert re.fullmatch(_ALLOWED_WARNINGS, m), m
     return counts
@@ -262,7 +261,7 @@ def test_sweep_records_dt_and_integrator_per_point(sweep_file):
         assert str(ds["point_key"].isel(sel).values) == p.key
     assert len(set(ds["dt"].values.ravel())) > 1  # what a global attribute used to hide
     bound = ModelParams(kappa=(0.5, 5.0)).dt_bound
-    assert (ds["dt"].sel(kappa_range=1) <= bound).all() and math.isfinite(bound)
+    assert (ds["dt"].sel(kappa=1) <= bound).all() and math.isfinite(bound)
 
 
 def test_values_read_back_unchanged_and_labels_as_strings(run_file):

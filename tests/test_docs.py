@@ -92,7 +92,7 @@ def tutorial_dir(tmp_path_factory):
         os.chdir(cwd)
     assert (root / "ldm.nc").exists() and list((root / "figures").glob("*.png"))
     with xr.open_dataset(root / "sw" / "sweep.nc") as sw:
-        assert sw.attrs["grid_dims"] == "kappa_range epsilon"
+        assert sw.attrs["grid_dims"] == "kappa epsilon"
     return root
 
 

@@ -118,7 +118,7 @@ def test_linear_regime_matches_exact_discrete_chain(drive):
     res = Ensemble(sc).run()
     force = drive_profile(sc.model)
     for i, t in enumerate(res.times["row_velocity"]):
-        v = res.data["vx_row"][0, i]
+        v = res.data["row_velocity"][0, i]
         exact = chain_velocity(N, 0.5, sc.model.c0, force, t)
         err = np.abs(v - exact).max() / np.abs(exact).max()
         assert err < 0.01, (t, err)
@@ -148,7 +148,7 @@ def test_linear_regime_matches_continuum_formula_with_half_row_mirror(drive):
     res = Ensemble(sc).run()
     x = np.arange(N) + 0.5
     for i, t in enumerate(res.times["row_velocity"]):
-        v = res.data["vx_row"][0, i]
+        v = res.data["row_velocity"][0, i]
         cont = _continuum(drive, x, t, 1e-4, sc.model.c0, 0.5, 5.0, N)
         big = np.abs(cont) > 0.1 * np.abs(cont).max()
         err = (np.abs(v - cont)[big] / np.abs(cont)[big]).max()

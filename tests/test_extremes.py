@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from membrane_nb.dynamics import edge_velocity
 from membrane_nb.engine import DivergenceError, Ensemble, InstabilityError
 from membrane_nb.model import drive_profile
 
@@ -11,10 +12,10 @@ from .helpers import per_bond
 
 
 def _edge_ratio(ens):
-    """D/S of the drift velocity of the first rows over one step (see Ensemble._check_period_two)."""
-    a = ens._edge_velocity()
+    """D/S of the drift velocity of the first rows over one step (see dynamics.check_period_two)."""
+    a = edge_velocity(ens.state)
     ens.advance(1)
-    b = ens._edge_velocity()
+    b = edge_velocity(ens.state)
     return ((b - a) ** 2).sum() / ((b + a) ** 2).sum()
 
 
@@ -137,9 +138,9 @@ def test_smallest_lattice_and_zero_duration():
             },
         }
     )
-    assert np.isfinite(ds["phi"]).all() and np.isfinite(ds["traction"]).all()
+    assert np.isfinite(ds["row_order_parameter"]).all() and np.isfinite(ds["traction"]).all()
     # spring forces cancel: the mean drift velocity is the total drive over c0 N^2 = -1 * 2 / (10 * 4)
-    np.testing.assert_allclose(ds["vx_row"].mean("row"), -0.05, rtol=1e-12)
+    np.testing.assert_allclose(ds["row_velocity"].mean("row"), -0.05, rtol=1e-12)
     zero = membrane_nb.run(
         {
             "model": {"N": 8},
@@ -147,7 +148,9 @@ def test_smallest_lattice_and_zero_duration():
             "observe": {"row_velocity": {"times": [0.0]}},
         }
     )
-    assert zero.sizes["t_row_velocity"] == 1 and zero["vx_row"].values[0, 0, 0] == pytest.approx(-1.0 / 10.0, rel=0.05)
+    assert zero.sizes["t_row_velocity"] == 1 and zero["row_velocity"].values[0, 0, 0] == pytest.approx(
+        -1.0 / 10.0, rel=0.05
+    )
 
 
 def test_long_run_float32_drift_is_within_the_documented_bound():

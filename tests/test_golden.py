@@ -24,13 +24,7 @@ def test_golden_dataset_is_reproduced_bit_for_bit(name, tmp_path):
 
 def test_golden_cases_cover_every_scene_kind_and_observable():
     scenes = [load_scene(scene, over) for scene, over in golden.cases().values()]
-    kinds = {
-        (f.name, getattr(s.observe, f.name) not in (None, False))
-        for s in scenes
-        for f in s.observe.__dataclass_fields__.values()
-        if f.name in OBSERVABLES
-    }
-    assert {name for name, on in kinds if on} == set(OBSERVABLES)
+    assert {name for s in scenes for name in s.observe.requested} == set(OBSERVABLES)
     seen = {
         "drive": {s.model.drive for s in scenes},
         "integrator": {s.run.integrator for s in scenes},
@@ -58,8 +52,8 @@ def test_one_changed_bit_is_reported(tmp_path):
     with xr.open_dataset(golden.DATA / f"{name}.nc") as old:
         old = old.load()
     new = old.copy(deep=True)
-    v = new["vx_row"].values
+    v = new["row_velocity"].values
     v.flat[3] = np.nextafter(v.flat[3], np.inf)
     diff = golden.differences(new, old)
-    assert len(diff) == 1 and diff[0].startswith("vx_row: values differ, 1 of")
+    assert len(diff) == 1 and diff[0].startswith("row_velocity: values differ, 1 of")
     assert golden.differences(old, old) == []

@@ -164,7 +164,7 @@ def test_wheel_installs_every_command(tmp_path):
 
     _sh([cli, "run", "base.yaml", "-o", "run.nc"], work, env)
     with xr.open_dataset(work / "run.nc") as ds:
-        assert ds.sizes["realization"] == 1 and "phi" in ds
+        assert ds.sizes["realization"] == 1 and "row_order_parameter" in ds
 
     _sh([cli, "sweep", "tiny-sweep.yaml", "-o", "sweep-out", "--no-progress"], work, env)
     with xr.open_dataset(work / "sweep-out" / "sweep.nc") as ds:

@@ -28,8 +28,10 @@ import numpy as np
 import pytest
 
 from membrane_nb.kernels._jit import jit, kernel_errstate
-from membrane_nb.kernels.counter_rng import fill_normal_pairs, fill_uniform, hash64, normal_from_bits
+from membrane_nb.kernels.counter_rng import fill_uniform, hash64, normal_from_bits
 from membrane_nb.rng import Stream, stream_key
+
+from .helpers import fill_normal_pairs
 
 # ----------------------------------------------------------------------------------------------
 # Pure-Python reference

@@ -16,19 +16,24 @@ ALLOWED = {
     "memory": {"params"},
     "lattice": set(),
     "model": {"kernels", "lattice", "params", "rng"},
-    "observables": {"lattice"},
+    "observables": {"lattice", "params"},
     "threads": {"kernels"},
-    "engine": {"files", "kernels", "lattice", "memory", "model", "observables", "params", "rng", "threads"},
+    "state": {"lattice", "memory", "model", "params", "rng"},
+    "dynamics": {"kernels", "state", "threads"},
+    "observer": {"dynamics", "observables", "params", "state"},
+    "checkpoint": {"files", "observer", "state"},
+    "progress": set(),
+    "engine": {"checkpoint", "dynamics", "model", "observer", "params", "state"},
     "io": {"engine", "files", "observables", "params", "threads"},
-    "scene": {"params", "autodt"},
-    "autodt": {"engine", "params"},
-    "stats": set(),
+    "scene": {"params", "autodt", "observables"},
+    "autodt": {"dynamics", "params", "state"},
+    "stats": {"units"},
     "units": set(),
     "theory": set(),
     "figures": {"files", "io", "params", "scene", "theory"},
-    "api": {"engine", "io", "scene", "params"},
+    "api": {"engine", "io", "scene", "params", "progress"},
     "sweep": {"engine", "files", "io", "memory", "observables", "params", "scene", "sweep"},
-    "bench": {"engine", "files", "lattice", "scene", "threads"},
+    "bench": {"dynamics", "files", "lattice", "model", "scene", "state", "threads"},
     "cli": {"api", "bench", "engine", "figures", "files", "io", "params", "scene", "stats", "sweep"},
 }
 
@@ -86,3 +91,29 @@ def test_import_compiles_nothing():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert "kernels" not in out and "numba" not in out
+
+
+def test_every_compiled_kernel_carries_the_project_flags():
+    """stumpy-style: no kernel was compiled with other flags than kernels/_jit.FLAGS."""
+    import importlib
+    import pkgutil
+
+    import numba
+
+    import membrane_nb.kernels as kernels
+    from membrane_nb.kernels._jit import FLAGS
+
+    seen = 0
+    for info in pkgutil.iter_modules(kernels.__path__):
+        mod = importlib.import_module(f"membrane_nb.kernels.{info.name}")
+        for name, obj in vars(mod).items():
+            if not isinstance(obj, numba.core.dispatcher.Dispatcher) or obj.__module__ != mod.__name__:
+                continue
+            seen += 1
+            opts = obj.targetoptions
+            where = f"{mod.__name__}.{name}"
+            assert opts.get("error_model") == FLAGS["error_model"] == "numpy", where
+            assert opts.get("fastmath") is FLAGS["fastmath"] is False, where
+            assert opts.get("nogil") is FLAGS["nogil"] is True, where
+            assert FLAGS["cache"] and type(obj._cache).__name__ == "FunctionCache", where
+    assert seen >= 20  # every helper and driver of bonds, counter_rng and step

@@ -1,5 +1,7 @@
 """Observables against direct loops, and the dataset against the registry."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 import xarray as xr
@@ -69,6 +71,18 @@ def test_order_parameter_direct(rng):
     assert phi[0, 2] > 0.8
 
 
+def test_order_parameter_zero_below_by_hand():
+    # one row of four cells: (V_X, V_Y) = (-2, 0), (-0.5, 1), (1, 1), (-3, 4); zero_below = 1
+    # zeroes the cells with -V_X < 1, i.e. the second and third, and keeps (-2, 0) and (-3, 4)
+    v = np.array([[-2.0, -0.5, 1.0, -3.0], [0.0, 1.0, 1.0, 4.0]]).reshape(1, 2, 1, 4)
+    phi, Phi = obs.order_parameter(v, zero_below=1.0)
+    # -<V_X> = (2 + 3) / 4, <|V|> = (2 + 5) / 4: phi = 5 / 7
+    assert phi[0, 0] == pytest.approx(5 / 7, rel=1e-15) and Phi[0] == phi[0, 0]
+    # off: -<V_X> = 4.5 / 4, <|V|> = (2 + sqrt(1.25) + sqrt(2) + 5) / 4
+    phi, _ = obs.order_parameter(v)
+    assert phi[0, 0] == pytest.approx(4.5 / (7 + np.sqrt(1.25) + np.sqrt(2)), rel=1e-15)
+
+
 def test_traction_is_minus_spring_force_and_drift_balances():
     sc = tiny_scene(**{"model.delta": 0.2, "observe.traction.layers": [1, 3], "observe.traction.times": [0.5]})
     res = Ensemble(sc).run()
@@ -110,7 +124,7 @@ def test_dataset_follows_the_registry(tmp_path):
         assert ds[name].attrs == spec.attrs and ds[name].attrs["long_name"]
         # CF units: "1" (a pure number); the model scale, if any, in model_units (docs/model.md)
         assert ds[name].attrs["units"] == "1" and ds[name].attrs.get("model_units", "1") == spec.model_units
-    assert np.isfinite(ds["phi"]).all() and ds.sizes["t_order_parameter"] == 3
+    assert np.isfinite(ds["row_order_parameter"]).all() and ds.sizes["t_order_parameter"] == 3
     for key in ("seed", "scene_yaml", "membrane_nb_version", "numba_version"):
         assert key in ds.attrs
     assert list(ds.component.values) == ["x", "y"]
@@ -123,7 +137,7 @@ def test_dataset_follows_the_registry(tmp_path):
 
 def test_only_requested_observables_are_recorded():
     ds = membrane_nb.run(_mapping({"order_parameter": {"times": [1.0]}}))
-    assert set(ds.data_vars) == {"phi", "Phi"}
+    assert set(ds.data_vars) == {"row_order_parameter", "order_parameter"}
 
 
 def test_piv_velocity_approaches_drift_velocity_in_the_noise_free_bulk():
@@ -134,9 +148,9 @@ def test_piv_velocity_approaches_drift_velocity_in_the_noise_free_bulk():
         "run.dt": 0.05,
         "observe.row_velocity.times": [20.0],
     }
-    drift = Ensemble(tiny_scene(**base)).run().data["vx_row"]
+    drift = Ensemble(tiny_scene(**base)).run().data["row_velocity"]
     piv = Ensemble(tiny_scene(**base, **{"observe.velocity": "piv", "observe.piv_interval": 0.05})).run()
-    np.testing.assert_allclose(piv.data["vx_row"], drift, rtol=0.02, atol=1e-6)
+    np.testing.assert_allclose(piv.data["row_velocity"], drift, rtol=0.02, atol=1e-6)
 
 
 def test_divergence_is_reported_with_realization_step_and_time():
@@ -181,5 +195,47 @@ def test_piv_velocity_is_the_displacement_over_tau_from_states_saved_by_hand(int
         np.testing.assert_array_equal(res.data["velocity"][:, i], v.reshape(R, 2, -1).transpose(0, 2, 1))
     for i, t_step in enumerate((23, 30)):
         v = (states[t_step] - states[t_step - 5]) / 0.5
-        np.testing.assert_array_equal(res.data["vx_row"][:, i], v[:, 0].mean(axis=2))
+        np.testing.assert_array_equal(res.data["row_velocity"][:, i], v[:, 0].mean(axis=2))
     assert np.abs(res.data["velocity"]).max() > 0  # the noise moved things
+
+
+def test_a_toy_observable_is_one_registry_entry(tmp_path):
+    """Register a test-only observable; the scene key, schedule, dataset and file all follow."""
+    from membrane_nb.params import SceneError, Times
+
+    toy = obs.Observable(
+        key="row_velocity_y",
+        variables=(obs.Variable("vy_row_toy", ("realization", "t_row_velocity_y", "row"), "a0/t0", "mean y velocity"),),
+        needs=frozenset({"velocity"}),
+        compute=lambda sample, spec: {"vy_row_toy": sample.velocity[:, 1].mean(axis=2)},
+        spec=Times,
+        doc="mean y velocity per row",
+        form="`{times: [...]}`",
+    )
+    obs.register(toy)
+    try:
+        scene = {
+            "model": {"N": 6, "sigma": 0.2},
+            "run": {"t_end": 1.0, "dt": 0.1, "realizations": 2},
+            "observe": {"row_velocity_y": {"times": [0.5, 1.0]}, "snapshot": {"times": [1.0]}},
+        }
+        ds = membrane_nb.run(scene, include_timing=False)
+        # by hand from the snapshot's velocities at t = 1: the mean over the N cells of each row
+        v = ds["velocity"].isel(t_snapshot=0).sel(component="y").values.reshape(2, 6, 6)
+        np.testing.assert_array_equal(ds["vy_row_toy"].isel(t_row_velocity_y=1).values, v.mean(axis=2))
+        assert ds["vy_row_toy"].attrs["model_units"] == "a0/t0"
+        assert ds["t_row_velocity_y"].values.tolist() == [0.5, 1.0]
+        back = xr.open_dataset(write_netcdf(ds, tmp_path / "toy.nc"))
+        np.testing.assert_array_equal(back["vy_row_toy"].values, ds["vy_row_toy"].values)
+        with pytest.raises(SceneError, match="observe.row_velocity_y.time: unknown key; did you mean 'times'"):
+            membrane_nb.run({**scene, "observe": {"row_velocity_y": {"time": [1.0]}}})
+        # an observable reading what it did not declare is refused, not silently computed
+        obs.unregister("row_velocity_y")
+        obs.register(dataclasses.replace(toy, needs=frozenset()))
+        with pytest.raises(RuntimeError, match="without declaring it in Observable.needs"):
+            membrane_nb.run(scene)
+    finally:
+        obs.unregister("row_velocity_y")
+    from membrane_nb.scene import schema
+
+    assert "row_velocity_y" not in schema()["observe"]

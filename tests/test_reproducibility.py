@@ -103,7 +103,7 @@ def test_continued_from_checkpoint_equals_uninterrupted(tmp_path, integrator):
     ck = tmp_path / "state.npz"
     first = Ensemble(sc)
     first.run(stop_step=13)  # stop between observation times, after some were recorded
-    assert first.step == 13 and len(first.record_times["order_parameter"]) == 3
+    assert first.step == 13 and len(first.observer.times["order_parameter"]) == 3
     first.save_checkpoint(ck)
     resumed = Ensemble(sc)
     resumed.load_checkpoint(ck)

@@ -7,8 +7,10 @@ import pytest
 from scipy import stats
 
 from membrane_nb.kernels._jit import kernel_errstate
-from membrane_nb.kernels.counter_rng import fill_normal_pairs, fill_uniform
+from membrane_nb.kernels.counter_rng import fill_uniform
 from membrane_nb.rng import Stream, stream_key, stream_keys
+
+from .helpers import fill_normal_pairs
 
 KEY = np.uint64(stream_key(2012, Stream.NOISE, 0))
 

@@ -129,3 +129,21 @@ def test_a_scene_object_with_overrides_keeps_its_name():
     with pytest.raises(SceneError) as exc:
         load_scene(sc, {"N": 1})
     assert exc.value.where == "demo"
+
+
+def test_scene_key_tables_in_the_docs_are_generated_from_the_dataclasses():
+    from pathlib import Path
+
+    from membrane_nb import scene
+
+    doc = Path(__file__).resolve().parents[1] / "docs" / "scenes.md"
+    text = doc.read_text()
+    assert scene._replace_keys(text) == text, "regenerate: python -m membrane_nb.scene docs/scenes.md"
+    # every key of the schema is in the tables, and the schema is the dataclasses' fields
+    block = scene.keys_markdown()
+    for section, keys in scene.SCHEMA.items():
+        for key, kind in keys.items():
+            assert f"| `{key}` |" in block, (section, key)
+            if isinstance(kind, dict):
+                for sub in kind:
+                    assert f"| `{key}` | `{sub}` |" in block, (section, key, sub)

@@ -5,7 +5,7 @@ import pytest
 import xarray as xr
 from scipy import optimize, stats
 
-from membrane_nb.stats import fit_Phi, mean_sem, power_law_fit, traction_moments
+from membrane_nb.stats import fit_order_parameter, mean_sem, power_law_fit, traction_moments
 
 
 def test_mean_sem(rng):
@@ -17,10 +17,10 @@ def test_mean_sem(rng):
 
 
 def test_traction_moments_match_scipy(rng):
-    x = rng.laplace(size=(2, 4, 1, 2, 30, 2))  # (kappa_range, realization, t, layer, column, component)
-    da = xr.DataArray(x, dims=("kappa_range", "realization", "t_traction", "layer", "column", "component"))
+    x = rng.laplace(size=(2, 4, 1, 2, 30, 2))  # (kappa, realization, t, layer, column, component)
+    da = xr.DataArray(x, dims=("kappa", "realization", "t_traction", "layer", "column", "component"))
     m = traction_moments(xr.Dataset({"traction": da}))
-    assert m["excess_kurtosis"].dims == ("kappa_range", "t_traction", "layer", "component")
+    assert m["excess_kurtosis"].dims == ("kappa", "t_traction", "layer", "component")
     for k in range(2):
         for layer in range(2):
             for c in range(2):
@@ -45,8 +45,9 @@ def test_fit_Phi_over_sweep_dims():
     t = np.arange(0, 101, 10.0)
     Phi = np.stack([0.01 * t**0.5, 0.003 * t**1.0])[:, None, :] * np.ones((2, 3, 1))
     ds = xr.Dataset(
-        {"Phi": (("xi", "realization", "t_order_parameter"), Phi)}, coords={"xi": [2.0, 5.0], "t_order_parameter": t}
+        {"order_parameter": (("xi", "realization", "t_order_parameter"), Phi)},
+        coords={"xi": [2.0, 5.0], "t_order_parameter": t},
     )
-    f = fit_Phi(ds)
+    f = fit_order_parameter(ds)
     np.testing.assert_allclose(f["exponent"], [0.5, 1.0], rtol=1e-12)
     np.testing.assert_allclose(f["prefactor"], [0.01, 0.003], rtol=1e-10)

@@ -77,8 +77,16 @@ def test_sweep_dataset_dims_coords_units_and_fresh_process(tmp_path):
     cfg = load_sweep(_write(tmp_path))
     path = run_sweep(cfg, tmp_path / "out", progress=False)
     ds = xr.open_dataset(path)
-    assert ds["phi"].dims == ("xi", "sigma", "kappa_range", "epsilon", "realization", "t_order_parameter", "row")
-    assert ds["traction"].dims[:4] == ("xi", "sigma", "kappa_range", "epsilon")
+    assert ds["row_order_parameter"].dims == (
+        "xi",
+        "sigma",
+        "kappa",
+        "epsilon",
+        "realization",
+        "t_order_parameter",
+        "row",
+    )
+    assert ds["traction"].dims[:4] == ("xi", "sigma", "kappa", "epsilon")
     np.testing.assert_array_equal(ds.kappa_min.values, [0.5, 0.25])
     np.testing.assert_array_equal(ds.kappa_max.values, [0.5, 0.75])
     for c in ("xi", "sigma", "epsilon", "kappa_min", "kappa_max"):
@@ -92,12 +100,12 @@ def test_sweep_dataset_dims_coords_units_and_fresh_process(tmp_path):
 
     p = pts(cfg)[11]
     alone = run(p.raw, include_timing=False)
-    sel = ds.isel(xi=p.index[0], sigma=p.index[1], kappa_range=p.index[2], epsilon=p.index[3])
-    np.testing.assert_array_equal(sel["phi"].values, alone["phi"].values)
+    sel = ds.isel(xi=p.index[0], sigma=p.index[1], kappa=p.index[2], epsilon=p.index[3])
+    np.testing.assert_array_equal(sel["row_order_parameter"].values, alone["row_order_parameter"].values)
     ds.close()
     code = f"import xarray as xr; ds = xr.open_dataset({str(path)!r}); print(dict(ds.sizes))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-    assert "'kappa_range': 2" in out
+    assert "'kappa': 2" in out
 
 
 def test_rerun_skips_finished_points_and_gives_the_same_dataset(tmp_path):
@@ -116,6 +124,14 @@ def test_rerun_skips_finished_points_and_gives_the_same_dataset(tmp_path):
     run_sweep(cfg, out, progress=False)
     xr.testing.assert_identical(_results(first), _results(xr.open_dataset(path).load()))
     assert not list(out.glob(".point-*.part"))
+    # a whole point file under another point's name (copied by hand) is not that point's result
+    pts = points(cfg)
+    a, b = out / pts[0].filename, out / pts[1].filename
+    b.write_bytes(a.read_bytes())
+    run_sweep(cfg, out, progress=False)
+    with xr.open_dataset(b) as ds:
+        assert ds.attrs["point_key"] == pts[1].key
+    xr.testing.assert_identical(_results(first), _results(xr.open_dataset(path).load()))
 
 
 def test_serial_and_two_worker_cluster_give_identical_results(tmp_path):
@@ -179,12 +195,12 @@ def test_common_random_numbers_reduce_the_variance_of_differences(tmp_path):
     }
     sweep = {**base, "grid": {"kappa": [[0.4, 0.6], [0.3, 0.7]]}}
     ds = xr.open_dataset(run_sweep(parse_sweep(sweep), tmp_path / "crn", progress=False)).load()
-    t = ds["traction"].sel(component="x").std(["column", "layer", "t_traction"])  # (kappa_range, realization)
-    common = (t.isel(kappa_range=1) - t.isel(kappa_range=0)).values
+    t = ds["traction"].sel(component="x").std(["column", "layer", "t_traction"])  # (kappa, realization)
+    common = (t.isel(kappa=1) - t.isel(kappa=0)).values
     other = {**base, "set": {**base["set"], "run.seed": 777}, "grid": {"kappa": [[0.3, 0.7]]}}
     ds2 = xr.open_dataset(run_sweep(parse_sweep(other), tmp_path / "ind", progress=False)).load()
-    t2 = ds2["traction"].sel(component="x").std(["column", "layer", "t_traction"]).isel(kappa_range=0)
-    independent = t2.values - t.isel(kappa_range=0).values
+    t2 = ds2["traction"].sel(component="x").std(["column", "layer", "t_traction"]).isel(kappa=0)
+    independent = t2.values - t.isel(kappa=0).values
     assert common.var(ddof=1) < 0.25 * independent.var(ddof=1)
 
 

@@ -31,18 +31,25 @@ def test_dataset_conversion_updates_values_and_units():
         }
     )
     ph = to_physical(ds)
-    np.testing.assert_allclose(ph["vx_row"].values, ds["vx_row"].values * 20 / 0.01)
+    np.testing.assert_allclose(ph["row_velocity"].values, ds["row_velocity"].values * 20 / 0.01)
     np.testing.assert_allclose(ph["traction"].values, ds["traction"].values * 5000.0)
     np.testing.assert_allclose(ph["t_row_velocity"].values, [0.02])
-    np.testing.assert_allclose(ph["kappa"].values, ds["kappa"].values * 0.1)
-    assert ph["vx_row"].attrs["units"] == "um/h" and ph["traction"].attrs["units"] == "Pa"
+    np.testing.assert_allclose(ph["bond_stiffness"].values, ds["bond_stiffness"].values * 0.1)
+    assert ph["row_velocity"].attrs["units"] == "um/h" and ph["traction"].attrs["units"] == "Pa"
     assert ph["t_row_velocity"].attrs["units"] == "h" and ph["position0"].attrs["units"] == "um"
-    np.testing.assert_array_equal(ph["phi"].values, ds["phi"].values)  # dimensionless: unchanged
-    assert ph["vx_row"].attrs["converted_from_model_units"] == "a0/t0" and "model_units" not in ph["vx_row"].attrs
-    assert ds["vx_row"].attrs["units"] == "1" and ds["vx_row"].attrs["model_units"] == "a0/t0"  # the original
+    np.testing.assert_array_equal(
+        ph["row_order_parameter"].values, ds["row_order_parameter"].values
+    )  # dimensionless: unchanged
+    assert (
+        ph["row_velocity"].attrs["converted_from_model_units"] == "a0/t0"
+        and "model_units" not in ph["row_velocity"].attrs
+    )
+    assert (
+        ds["row_velocity"].attrs["units"] == "1" and ds["row_velocity"].attrs["model_units"] == "a0/t0"
+    )  # the original
     again = to_physical(ph)  # nothing is left in model units: converting twice changes nothing
-    np.testing.assert_array_equal(again["vx_row"].values, ph["vx_row"].values)
-    assert again["vx_row"].attrs["units"] == "um/h"
+    np.testing.assert_array_equal(again["row_velocity"].values, ph["row_velocity"].values)
+    assert again["row_velocity"].attrs["units"] == "um/h"
     # a file written before model_units (model units in units itself) converts the same way
     old = ds.copy(deep=True)
     for var in old.variables.values():

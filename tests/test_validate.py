@@ -70,5 +70,5 @@ def test_paper_scale_linear_regime_matches_the_exact_chain(drive):
     force = -1e-4 * (n == 0) if drive == "ldm" else -1e-4 * np.exp(-n / sc.model.xi)
     for i, t in enumerate(res.times["row_velocity"]):
         exact = chain_velocity(sc.model.N, 0.5, sc.model.c0, force, t)
-        v = res.data["vx_row"][0, i]
+        v = res.data["row_velocity"][0, i]
         assert np.abs(v - exact).max() < 0.01 * np.abs(exact).max(), t

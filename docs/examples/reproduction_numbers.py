@@ -25,7 +25,7 @@ for name in ("fig2-ldm", "fig2-pm"):
     ds = xr.open_dataset(out / f"{name}.nc")
     m = load_scene(yaml.safe_load(ds.attrs["scene_yaml"])).model
     R = ds.sizes["realization"]
-    Phi = ds["Phi"].values  # (R, T)
+    Phi = ds["order_parameter"].values  # (R, T)
     t = ds["t_order_parameter"].values
     fits = [power_law_fit(t, Phi[r]) for r in range(R)]
     b = np.array([f["exponent"] for f in fits])
@@ -44,7 +44,7 @@ for name in ("fig2-ldm", "fig2-pm"):
     slope, offset = np.polyfit(t[late], mean[late], 1)
     resid_aff = np.abs(mean[late] - (offset + slope * t[late])).max()
     print(f"  Phi = a + b t for t >= 50: a = {offset:.4f}, b = {slope:.3e}, max |residual| {resid_aff:.4f}")
-    v = -ds["vx_row"].values  # (R, T, N)
+    v = -ds["row_velocity"].values  # (R, T, N)
     eq_name = "3" if m.drive == "pm" else "4"
     for i, tt in enumerate(ds["t_row_velocity"].values):
         eq = -continuum_velocity(m.drive, np.array([0]), tt, m.F0, m.c0, 0.5 * (m.kappa_min + m.kappa_max), m.xi)[0]
@@ -69,7 +69,7 @@ for name in ("fig3-homogeneous", "fig3-heterogeneous", "fig4-eps015", "fig4-eps0
 
 ds = xr.open_dataset(out / "fig5-swirls.nc")
 for i, tt in enumerate(ds["t_velocity_correlation"].values):
-    c = ds["cvv"].isel(t_velocity_correlation=i)
+    c = ds["velocity_correlation"].isel(t_velocity_correlation=i)
     y = c.sel(direction="y").values
     d = 0.5 * (c.sel(direction="diag_p").values + c.sel(direction="diag_m").values)
     first_neg = int(np.argmax(d < 0)) if (d < 0).any() else -1

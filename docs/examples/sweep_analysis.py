@@ -28,7 +28,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import xarray as xr  # noqa: E402
 
-from membrane_nb.stats import fit_Phi, mean_sem, traction_moments  # noqa: E402
+from membrane_nb.stats import fit_order_parameter, mean_sem, traction_moments  # noqa: E402
 
 path = Path(os.environ.get("MEMBRANE_NB_SWEEP", "tiny/sweep.nc"))
 figures = Path(os.environ.get("MEMBRANE_NB_FIGURES", "."))
@@ -37,20 +37,20 @@ print(ds)
 
 # %% [markdown]
 # The grid axes come first; `ds.attrs["grid_dims"]` names them in order. A `kappa` grid is the
-# dimension `kappa_range`, labelled by the coordinates `kappa_min` and `kappa_max`; the other
+# dimension `kappa`, labelled by the coordinates `kappa_min` and `kappa_max`; the other
 # grid keys keep their names. Select by label with `.sel`, by position with `.isel`.
 
 # %%
 grid = ds.attrs["grid_dims"].split()
 print("grid:", {d: ds.sizes[d] for d in grid})
-if "kappa_range" in grid:
+if "kappa" in grid:
     hetero = ds.where(ds.kappa_max > ds.kappa_min, drop=True)
-    print("heterogeneous stiffness ranges:", hetero.sizes.get("kappa_range", 0), "of", ds.sizes["kappa_range"])
+    print("heterogeneous stiffness ranges:", hetero.sizes.get("kappa", 0), "of", ds.sizes["kappa"])
 
 # One point of the grid: the widest stiffness range and the largest sigma, the first value of any other axis.
-last = ("kappa_range", "sigma")
+last = ("kappa", "sigma")
 point = ds.isel({d: -1 if d in last else 0 for d in grid})
-print("selected point:", {d: point[d].item() for d in grid if d != "kappa_range"})
+print("selected point:", {d: point[d].item() for d in grid if d != "kappa"})
 if "kappa_min" in point.coords:
     print("kappa range of the selected point:", float(point.kappa_min), float(point.kappa_max))
 
@@ -58,8 +58,8 @@ if "kappa_min" in point.coords:
 # Phi(t): mean and standard error over realizations, and the power-law fit at every point.
 
 # %%
-if "Phi" in ds:
-    Phi = mean_sem(point["Phi"])
+if "order_parameter" in ds:
+    Phi = mean_sem(point["order_parameter"])
     fig, ax = plt.subplots(figsize=(4, 3))
     t = point["t_order_parameter"]
     ax.errorbar(t, Phi["mean"], yerr=Phi["sem"], marker="o", ms=3)
@@ -67,7 +67,7 @@ if "Phi" in ds:
     ax.set_ylabel("Phi")
     fig.tight_layout()
     fig.savefig(figures / "sweep_Phi.png", dpi=100)
-    fits = fit_Phi(ds)
+    fits = fit_order_parameter(ds)
     print(fits["exponent"])
 else:
     print("no Phi in this sweep (observe.order_parameter is off): skipping the Phi(t) plot")
@@ -77,9 +77,9 @@ else:
 # one line per stiffness range, averaged over the other grid axes.
 
 # %%
-x_dim = "epsilon" if "epsilon" in grid else next((d for d in grid if d != "kappa_range"), None)
-if x_dim is None and "kappa_range" in grid:
-    x_dim = "kappa_range"
+x_dim = "epsilon" if "epsilon" in grid else next((d for d in grid if d != "kappa"), None)
+if x_dim is None and "kappa" in grid:
+    x_dim = "kappa"
 if "traction" not in ds:
     print("no traction in this sweep (observe.traction is off): skipping the traction plot")
 elif x_dim is None:
@@ -87,9 +87,9 @@ elif x_dim is None:
 else:
     m = traction_moments(ds)
     kurt = m["excess_kurtosis"].sel(component="x").isel(t_traction=-1, layer=-1)
-    line_dim = "kappa_range" if "kappa_range" in grid and x_dim != "kappa_range" else None
+    line_dim = "kappa" if "kappa" in grid and x_dim != "kappa" else None
     kurt = kurt.mean([d for d in grid if d not in (x_dim, line_dim)])
-    if x_dim == "kappa_range":
+    if x_dim == "kappa":
         x, xlabel = ds.kappa_max - ds.kappa_min, "kappa_max - kappa_min"
     else:
         x, xlabel = ds[x_dim], f"{x_dim} [{ds[x_dim].attrs.get('model_units', ds[x_dim].attrs.get('units', '1'))}]"

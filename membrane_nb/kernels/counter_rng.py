@@ -183,13 +183,3 @@ def fill_uniform(key, counter0, out):
     c0 = np.uint64(counter0)
     for i in range(out.shape[0]):
         out[i] = uniform(key, c0 + np.uint64(i))
-
-
-@jit
-def fill_normal_pairs(key, counter0, out):
-    """out[i, 0], out[i, 1] = normal_pair(key, counter0 + i); out is (n, 2) float64."""
-    c0 = np.uint64(counter0)
-    for i in range(out.shape[0]):
-        z0, z1 = normal_pair(key, c0 + np.uint64(i))
-        out[i, 0] = z0
-        out[i, 1] = z1

@@ -13,7 +13,6 @@ Every error is a one-line :class:`SceneError` naming the file and the key.
 
 from __future__ import annotations
 
-import difflib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -21,9 +20,8 @@ from typing import Any
 import yaml
 
 from ..memory import check as check_memory
-from ..params import SceneError, short
+from ..params import SceneError, did_you_mean, short
 from ..scene import (
-    SCHEMA,
     apply_overrides,
     builtin_names,
     load_scene,
@@ -32,7 +30,9 @@ from ..scene import (
     read_raw,
     read_text,
     require_observables,
+    schema,
 )
+from .grid import points
 
 _TOP = ("scene", "set", "grid")
 MAX_POINTS = 100_000  # grid points of one sweep (each is checked before anything runs)
@@ -79,9 +79,7 @@ def parse_sweep(raw: Any, where: str = "sweep", text: str = "") -> SweepConfig:
         raise SceneError(f"{where}: a sweep must be a mapping with scene, set and grid")
     for key in raw:
         if key not in _TOP:
-            close = difflib.get_close_matches(str(key), _TOP, n=1)
-            hint = f"; did you mean '{close[0]}'?" if close else ""
-            raise _err(where, str(key), f"unknown key{hint} (allowed: {', '.join(_TOP)})")
+            raise _err(where, str(key), f"unknown key{did_you_mean(str(key), _TOP)} (allowed: {', '.join(_TOP)})")
     if "scene" not in raw or not isinstance(raw["scene"], str):
         raise _err(where, "scene", "required: a built-in scene name or a scene file path")
     overrides = raw.get("set") or {}
@@ -97,39 +95,7 @@ def parse_sweep(raw: Any, where: str = "sweep", text: str = "") -> SweepConfig:
         require_observables(load_scene(base))  # the base itself must be valid
     except SceneError as exc:
         raise SceneError(f"{where}: {exc}") from None
-    axes = []
-    allowed = [k for k in SCHEMA["model"] if k not in _NOT_IN_GRID]
-    for key, values in grid.items():
-        if key not in allowed:
-            if key in _NOT_IN_GRID:
-                raise _err(
-                    where,
-                    f"grid.{key}",
-                    "cannot vary within one sweep (it changes every shape); run one sweep per value",
-                )
-            close = difflib.get_close_matches(str(key), allowed, n=1)
-            hint = f"; did you mean '{close[0]}'?" if close else ""
-            raise _err(where, f"grid.{key}", f"unknown model key{hint} (allowed: {', '.join(allowed)})")
-        if not isinstance(values, list) or not values:
-            raise _err(where, f"grid.{key}", f"expected a non-empty list, got {short(values)}")
-        if SCHEMA["model"][key] in ("int", "float", "kappa"):
-            values = [_yaml11_number(v) for v in values]
-        if key == "kappa":
-            vals = []
-            for v in values:
-                if isinstance(v, (int, float)) and not isinstance(v, bool):
-                    v = [v, v]
-                if not (isinstance(v, list) and len(v) == 2):
-                    raise _err(where, "grid.kappa", f"expected [kappa_min, kappa_max] pairs, got {short(v)}")
-                vals.append(tuple(v))
-            values = vals
-        seen = []
-        for v in values:
-            same = [w for w in seen if _same_value(v, w)]
-            if same:
-                raise _err(where, f"grid.{key}", f"values must be distinct: {short(same[0])} and {short(v)} are equal")
-            seen.append(v)
-        axes.append((key, tuple(values)))
+    axes = [_grid_axis(where, key, values) for key, values in grid.items()]
     n_points = 1
     for _, values in axes:
         n_points *= len(values)
@@ -143,14 +109,47 @@ def parse_sweep(raw: Any, where: str = "sweep", text: str = "") -> SweepConfig:
         inputs=inputs,
     )
     # every point must be a valid scene: report the first bad one with its grid key
-    from .grid import points
-
     for p in points(cfg):
         try:
             check_memory(load_scene(p.raw))
         except SceneError as exc:
             raise SceneError(f"{where}: {p.label}: {exc}") from None
     return cfg
+
+
+def _grid_axis(where: str, key: str, values: Any) -> tuple[str, tuple]:
+    """One checked grid axis ``(key, values)``: a model key, distinct values, kappa as pairs."""
+    model_keys = schema()["model"]
+    allowed = [k for k in model_keys if k not in _NOT_IN_GRID]
+    if key not in allowed:
+        if key in _NOT_IN_GRID:
+            raise _err(
+                where,
+                f"grid.{key}",
+                "cannot vary within one sweep (it changes every shape); run one sweep per value",
+            )
+        hint = did_you_mean(str(key), allowed)
+        raise _err(where, f"grid.{key}", f"unknown model key{hint} (allowed: {', '.join(allowed)})")
+    if not isinstance(values, list) or not values:
+        raise _err(where, f"grid.{key}", f"expected a non-empty list, got {short(values)}")
+    if model_keys[key] in ("int", "float", "kappa"):
+        values = [_yaml11_number(v) for v in values]
+    if key == "kappa":
+        vals = []
+        for v in values:
+            if isinstance(v, (int, float)) and not isinstance(v, bool):
+                v = [v, v]
+            if not (isinstance(v, list) and len(v) == 2):
+                raise _err(where, "grid.kappa", f"expected [kappa_min, kappa_max] pairs, got {short(v)}")
+            vals.append(tuple(v))
+        values = vals
+    seen = []
+    for v in values:
+        same = [w for w in seen if _same_value(v, w)]
+        if same:
+            raise _err(where, f"grid.{key}", f"values must be distinct: {short(same[0])} and {short(v)} are equal")
+        seen.append(v)
+    return key, tuple(values)
 
 
 def _base_scene(ref: str, where: str) -> tuple[str, tuple[Path, ...]]:

@@ -121,15 +121,15 @@ def _grid_coords(cfg: SweepConfig) -> tuple[list[str], dict]:
     for key, values in cfg.grid:
         meta = _MODEL_META[key]
         if key == "kappa":
-            dims.append("kappa_range")
-            coords["kappa_range"] = (
-                "kappa_range",
+            dims.append("kappa")
+            coords["kappa"] = (
+                "kappa",
                 np.arange(len(values)),
                 {"units": "1", "long_name": "index of the stiffness range"},
             )
             for j, name in enumerate(("kappa_min", "kappa_max")):
                 coords[name] = (
-                    "kappa_range",
+                    "kappa",
                     np.array([v[j] for v in values], dtype=np.float64),
                     {**meta, "long_name": f"{name} of the stiffness range"},
                 )
@@ -143,34 +143,29 @@ def _grid_coords(cfg: SweepConfig) -> tuple[list[str], dict]:
     return dims, coords
 
 
-def combine(cfg: SweepConfig, out_dir: str | Path) -> xr.Dataset:
-    """Combine the point files of a finished sweep into one labelled dataset.
+# point-file attributes that are the same at every grid point and describe the whole sweep
+_KEPT_ATTRS = (
+    "membrane_nb_version",
+    "numba_version",
+    "numpy_version",
+    "xarray_version",
+    "python_version",
+    "seed",
+    "drive",
+    "precision",
+    "velocity_definition",
+    "units_note",
+    "model_units_scales",
+    "Conventions",  # as the point files (older point files, reused by a rerun, had none)
+    "noise_tails",
+    "velocity_correlation_note",
+    "order_parameter_zero_below",
+)
 
-    The grid axes come first (``kappa`` pairs become ``kappa_range`` with
-    coordinates ``kappa_min``/``kappa_max``), then each observable's own dims.
-    What may differ between points is a variable over the grid dims, never a
-    global attribute: the time step and integrator each point ran with
-    (``dt``, ``integrator``; they differ with ``run.dt: auto``, whose choice is
-    ``dt_auto``), and its wall time and throughput (``timing_*``).
-    """
-    out_dir = Path(out_dir)
-    pts = points(cfg)
-    dsets = [open_run(out_dir / p.filename) for p in pts]
-    first = dsets[0]
-    gdims, coords = _grid_coords(cfg)
-    shape = cfg.shape
-    for name, c in first.coords.items():
-        for ds in dsets[1:]:
-            if not np.array_equal(ds[name].values, c.values):
-                raise ValueError(f"coordinate {name} differs between grid points")
-        coords[name] = c
-    data_vars = {}
-    for name, var in first.data_vars.items():
-        if name in _STATIC:
-            data_vars[name] = var
-            continue
-        arr = np.stack([ds[name].values for ds in dsets]).reshape(shape + var.shape)
-        data_vars[name] = (tuple(gdims) + var.dims, arr, dict(var.attrs))
+
+def _per_point(dsets: list[xr.Dataset], pts: list[Point], gdims: tuple[str, ...], shape) -> dict:
+    """The variables over the grid dims: point key, dt and integrator (and their choice), timing."""
+    data_vars: dict = {}
     data_vars["point_key"] = (
         tuple(gdims),
         np.array([p.key for p in pts]).reshape(shape),
@@ -200,26 +195,41 @@ def combine(cfg: SweepConfig, out_dir: str | Path) -> xr.Dataset:
         rate,
         {"units": "1/s", "long_name": "kernel throughput of the point"},
     )
+    return data_vars
+
+
+def combine(cfg: SweepConfig, out_dir: str | Path) -> xr.Dataset:
+    """Combine the point files of a finished sweep into one labelled dataset.
+
+    The grid axes come first (``kappa`` pairs become ``kappa`` with
+    coordinates ``kappa_min``/``kappa_max``), then each observable's own dims.
+    What may differ between points is a variable over the grid dims, never a
+    global attribute: the time step and integrator each point ran with
+    (``dt``, ``integrator``; they differ with ``run.dt: auto``, whose choice is
+    ``dt_auto``), and its wall time and throughput (``timing_*``).
+    """
+    out_dir = Path(out_dir)
+    pts = points(cfg)
+    dsets = [open_run(out_dir / p.filename) for p in pts]
+    first = dsets[0]
+    gdims, coords = _grid_coords(cfg)
+    shape = cfg.shape
+    for name, c in first.coords.items():
+        for ds in dsets[1:]:
+            if not np.array_equal(ds[name].values, c.values):
+                raise ValueError(f"coordinate {name} differs between grid points")
+        coords[name] = c
+    data_vars = {}
+    for name, var in first.data_vars.items():
+        if name in _STATIC:
+            data_vars[name] = var
+            continue
+        arr = np.stack([ds[name].values for ds in dsets]).reshape(shape + var.shape)
+        data_vars[name] = (tuple(gdims) + var.dims, arr, dict(var.attrs))
+    data_vars.update(_per_point(dsets, pts, tuple(gdims), shape))
     ds = xr.Dataset(data_vars, coords=coords)
-    keep = (
-        "membrane_nb_version",
-        "numba_version",
-        "numpy_version",
-        "xarray_version",
-        "python_version",
-        "seed",
-        "drive",
-        "precision",
-        "velocity_definition",
-        "units_note",
-        "model_units_scales",
-        "Conventions",  # as the point files (older point files, reused by a rerun, had none)
-        "noise_tails",
-        "cvv_note",
-        "phi_zero_below",
-    )
     # dt and integrator are per point (variables above); a gridded model key (drive) is a coordinate
-    ds.attrs.update({k: first.attrs[k] for k in keep if k in first.attrs and k not in gdims})
+    ds.attrs.update({k: first.attrs[k] for k in _KEPT_ATTRS if k in first.attrs and k not in gdims})
     # no time in the history: sweep.nc is the same whenever, however and in how many restarts it ran
     # (only timing_* differ); each point file's history has the time its point ran
     ds.attrs.update(
@@ -328,11 +338,7 @@ def run_sweep(
     _check_existing(cfg, out_dir, pts, force)
     client = _connect(scheduler) if scheduler is not None else None  # before anything is created
     try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        if not os.access(out_dir, os.W_OK | os.X_OK):
-            raise PermissionError(f"{out_dir}: folder is not writable")
-        _clean_partials(out_dir)
-        pending = [p for p in pts if not _complete(out_dir / p.filename, p.key)]
+        pending = _pending(out_dir, pts)
     except BaseException:
         if client is not None:
             client.close()
@@ -361,6 +367,15 @@ def run_sweep(
         _check_existing(cfg, out_dir, pts, force)  # a different sweep may have finished meanwhile
         ds = combine(cfg, out_dir)
         return write_netcdf(ds, out_dir / SWEEP_FILE, force=True)
+
+
+def _pending(out_dir: Path, pts: list[Point]) -> list[Point]:
+    """Create ``out_dir`` if needed, remove stale temporary files; the points still to run."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if not os.access(out_dir, os.W_OK | os.X_OK):
+        raise PermissionError(f"{out_dir}: folder is not writable")
+    _clean_partials(out_dir)
+    return [p for p in pts if not _complete(out_dir / p.filename, p.key)]
 
 
 def _run_serial(pending: list[Point], out_dir: Path, bar, wait: bool) -> list[Point]:

@@ -13,9 +13,9 @@ import hashlib
 import itertools
 import json
 from dataclasses import dataclass
+from typing import Protocol
 
 from .. import __version__
-from .config import SweepConfig
 
 # bump when a change makes old point files incompatible
 FORMAT = "membrane_nb-point-1/" + ".".join(__version__.split(".")[:2])
@@ -46,8 +46,15 @@ class Point:
         return f"point-{self.key}.nc"
 
 
-def points(cfg: SweepConfig) -> list[Point]:
-    """All grid points in C order of the grid axes."""
+class Grid(Protocol):
+    """What :func:`points` reads of a sweep (a :class:`~membrane_nb.sweep.config.SweepConfig`)."""
+
+    base: dict
+    grid: tuple[tuple[str, tuple], ...]
+
+
+def points(cfg: Grid) -> list[Point]:
+    """All grid points in C order of the grid axes: the base scene with each combination of values."""
     keys = [k for k, _ in cfg.grid]
     out = []
     for idx in itertools.product(*(range(len(v)) for _, v in cfg.grid)):

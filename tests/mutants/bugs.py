@@ -88,9 +88,9 @@ BUGS: tuple[Bug, ...] = (
     ),
     Bug(
         "fixed-edge-ignored",
-        "membrane_nb/engine.py",
-        'self.n_mobile = m.N - 1 if m.far_edge == "fixed" else m.N',
-        "self.n_mobile = m.N",
+        "membrane_nb/state.py",
+        'n_mobile=m.N - 1 if m.far_edge == "fixed" else m.N,',
+        "n_mobile=m.N,",
         "far_edge: fixed lets the last row move",
         ("tests/test_dynamics.py::test_clamped_far_edge_matches_the_numpy_reference_with_the_row_held",),
     ),
@@ -194,9 +194,9 @@ BUGS: tuple[Bug, ...] = (
     # -- observables ----------------------------------------------------------------------------
     Bug(
         "piv-tau-1.01",
-        "membrane_nb/engine.py",
-        "v = (self.u.astype(np.float64) - piv_start) / (tau_steps * self.scene.run.dt)",
-        "v = (self.u.astype(np.float64) - piv_start) / (1.01 * tau_steps * self.scene.run.dt)",
+        "membrane_nb/observer.py",
+        "return (self.state.u.astype(np.float64) - self._piv_start) / self._tau",
+        "return (self.state.u.astype(np.float64) - self._piv_start) / (1.01 * self._tau)",
         "PIV velocities divided by 1.01 tau (a survivor before issue 12)",
         ("tests/test_observables.py",),
     ),
@@ -214,7 +214,7 @@ BUGS: tuple[Bug, ...] = (
         "keep = -vx >= zero_below",
         "keep = vx >= zero_below",
         "order_parameter.zero_below keeps the cells it should zero",
-        ("tests/test_observables.py",),
+        ("tests/test_observables.py::test_order_parameter_zero_below_by_hand",),
     ),
     Bug(
         "row-velocity-drops-a-column",
@@ -251,8 +251,8 @@ BUGS: tuple[Bug, ...] = (
     Bug(
         "velocity-units",
         "membrane_nb/observables.py",
-        'Variable("vx_row", (_R, time_dim("row_velocity"), "row"), "a0/t0",',
-        'Variable("vx_row", (_R, time_dim("row_velocity"), "row"), "a0",',
+        '_V("row_velocity", (_R, time_dim("row_velocity"), "row"), "a0/t0",',
+        '_V("row_velocity", (_R, time_dim("row_velocity"), "row"), "a0",',
         "row velocity labelled in a0 instead of a0/t0",
         ("tests/test_cf.py", "tests/test_golden.py"),
     ),
@@ -280,7 +280,7 @@ BUGS: tuple[Bug, ...] = (
         '            return ds.attrs.get("point_key") == key',
         "            return True",
         "resume takes any readable point file as finished, whoever wrote it",
-        ("tests/test_sweep.py", "tests/test_outputs.py"),
+        ("tests/test_sweep.py::test_rerun_skips_finished_points_and_gives_the_same_dataset",),
     ),
     Bug(
         "combine-order",
@@ -337,6 +337,6 @@ BUGS: tuple[Bug, ...] = (
         "            raise _unknown(key, str(name), schema)\n",
         "            continue\n",
         "an unknown scene key is silently ignored",
-        ("tests/test_scene.py", "tests/test_inputs.py"),
+        ("tests/test_scene.py", "tests/test_inputs.py", "tests/test_properties.py::test_unknown_keys_are_errors"),
     ),
 )

@@ -1,0 +1,86 @@
+"""Is this checkout as fast as another commit? Kernel throughput of both, interleaved in one run.
+
+For each case of the reference workload (``membrane_nb.bench.bench_scene``), a fresh process
+measures ``bench.kernel_rate`` with this checkout's package and one with the package of REV (a git
+worktree), alternating, ``--repeats`` times each; the medians and their ratio are printed. Machines
+drift from minute to minute, so only ratios measured side by side mean anything.
+
+    python benchmarks/speed_vs_rev.py --rev HEAD~1
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+CASES = [
+    {"precision": "float64", "drive": "ldm", "R": 1, "threads": 1},
+    {"precision": "float64", "drive": "pm", "R": 1, "threads": 1},
+    {"precision": "float32", "drive": "ldm", "R": 1, "threads": 1},
+    {"precision": "float64", "drive": "ldm", "R": 1, "threads": 1, "integrator": "heun"},
+    {"precision": "float64", "drive": "ldm", "R": 2, "threads": 2},
+]
+
+RUNNER = """
+import json, sys
+import membrane_nb, membrane_nb.bench as b
+case = json.loads(sys.argv[1])
+threads = case.pop("threads")
+scene = b.bench_scene(**case)
+b.kernel_rate(scene, threads, seconds=0.3)  # compile and warm up
+print(json.dumps({"rate": b.kernel_rate(scene, threads, seconds=float(sys.argv[2])), "file": membrane_nb.__file__}))
+"""
+
+
+def _rate(tree: Path, case: dict, seconds: float, cache: Path) -> float:
+    env = {**os.environ, "PYTHONPATH": str(tree), "NUMBA_CACHE_DIR": str(cache)}
+    p = subprocess.run(
+        [sys.executable, "-c", RUNNER, json.dumps(case), str(seconds)],
+        env=env,
+        capture_output=True,
+        text=True,
+        cwd=cache.parent,
+        check=True,
+    )
+    out = json.loads(p.stdout.strip().splitlines()[-1])
+    if not out["file"].startswith(str(tree)):
+        raise SystemExit(f"imported {out['file']}, not the package in {tree}")
+    return out["rate"]
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rev", default="HEAD", help="commit to compare with (default HEAD)")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--seconds", type=float, default=1.0, help="measuring time per call of kernel_rate")
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        old = tmp / "old"
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(old), args.rev], check=True)
+        try:
+            print(f"| case | {args.rev} (bond-updates/s) | this checkout | ratio |")
+            print("|---|---|---|---|")
+            for case in CASES:
+                rates: dict[str, list[float]] = {"old": [], "new": []}
+                for _ in range(args.repeats):
+                    rates["old"].append(_rate(old, dict(case), args.seconds, tmp / "cache-old"))
+                    rates["new"].append(_rate(ROOT, dict(case), args.seconds, tmp / "cache-new"))
+                a, b = statistics.median(rates["old"]), statistics.median(rates["new"])
+                label = ", ".join(f"{k}={v}" for k, v in case.items())
+                print(f"| {label} | {a:.3g} | {b:.3g} | {b / a:.3f} |", flush=True)
+        finally:
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)], check=False)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
