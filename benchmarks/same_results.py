@@ -96,7 +96,7 @@ def compare(a: Path, b: Path) -> tuple[list[str], list[str]]:
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--rev", default="HEAD", help="commit to compare with (default HEAD)")
-    p.add_argument("--scenes", nargs="*", help="built-in scenes (default: all)")
+    p.add_argument("--scenes", nargs="*", help="built-in scenes or scene files (default: all built-in scenes)")
     args = p.parse_args()
     sys.path.insert(0, str(ROOT))
     from membrane_nb.scene import builtin_names
@@ -113,7 +113,8 @@ def main() -> int:
         )
         try:
             for scene in scenes:
-                new, old = tmp / f"{scene}-new.nc", tmp / f"{scene}-old.nc"
+                stem = Path(scene).stem  # a built-in name, or a scene file
+                new, old = tmp / f"{stem}-new.nc", tmp / f"{stem}-old.nc"
                 _run(ROOT, scene, new)
                 _run(old_tree, scene, old)
                 values, attrs = compare(new, old)
