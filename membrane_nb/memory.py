@@ -5,7 +5,7 @@ fit in the memory this process can use is refused with the estimate and what
 is available (a one-line :class:`MemoryLimitError`), instead of a
 ``MemoryError`` half-way through the disorder draws or a run killed by the
 system. The estimate follows the engine's allocations (``model.draw_disorder``,
-``engine.Ensemble``, ``kernels.step``, ``io.to_dataset``); tests compare it
+``state.init_state``, ``kernels.step``, ``io.to_dataset``); tests compare it
 with the peak that ``tracemalloc`` measures.
 """
 

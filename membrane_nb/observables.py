@@ -269,7 +269,7 @@ OBSERVABLES: dict[str, Observable] = {
                 "velocity_correlation_pairs",
                 ("direction", "lag"),
                 "1",
-                "number of cell pairs per realization behind each cvv value",
+                "number of cell pairs per realization behind each velocity_correlation value",
             ),
             constant=("velocity_correlation_pairs",),
         ),

@@ -368,13 +368,14 @@ class CorrelationSpec(Times):
 class ObserveParams:
     """What to record: the requested observables and how velocities are measured.
 
-    ``requested`` maps the scene key of each requested observable (see
-    :data:`membrane_nb.observables.OBSERVABLES`) to its spec (a :class:`Times`) or to True for
-    one without times (``network``). An observable that is not requested is not computed at
-    all; ``observe.<key>`` reads its spec, or None (False for ``network``).
+    ``requested`` pairs the scene key of each requested observable (see
+    :data:`membrane_nb.observables.OBSERVABLES`) with its spec (a :class:`Times`) or with True
+    for one without times (``network``); a mapping given here is stored as such pairs, so that
+    a scene stays hashable. An observable that is not requested is not computed at all;
+    ``observe.<key>`` reads its spec, or None (False for ``network``).
     """
 
-    requested: Mapping[str, Times | bool] = field(default_factory=dict)
+    requested: tuple[tuple[str, Times | bool], ...] = ()
     velocity: str = field(
         default="drift",
         metadata=_meta("", "which velocity the observables use", "str", ", ".join(VELOCITIES)),
@@ -387,6 +388,8 @@ class ObserveParams:
     )
 
     def __post_init__(self) -> None:
+        if isinstance(self.requested, Mapping):
+            object.__setattr__(self, "requested", tuple(self.requested.items()))
         _require(
             self.velocity in VELOCITIES,
             "observe.velocity",
@@ -401,12 +404,17 @@ class ObserveParams:
     def __getattr__(self, name: str):
         if name.startswith("__"):
             raise AttributeError(name)
-        spec = self.__dict__.get("requested", {}).get(name)
+        spec = dict(self.__dict__.get("requested", ())).get(name)
         return spec if spec is not None else (False if name == "network" else None)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The scene keys of the requested observables, in the scene's order."""
+        return tuple(k for k, _ in self.requested)
 
     def spec(self, name: str) -> Times | bool | None:
         """The requested spec of observable ``name`` (None if not requested)."""
-        return self.requested.get(name)
+        return dict(self.requested).get(name)
 
     @property
     def records_nothing(self) -> bool:
@@ -415,7 +423,7 @@ class ObserveParams:
 
     def timed(self) -> dict[str, Times]:
         """The requested observables that have observation times, by name."""
-        return {k: v for k, v in self.requested.items() if isinstance(v, Times)}
+        return {k: v for k, v in self.requested if isinstance(v, Times)}
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,7 @@ def test_golden_dataset_is_reproduced_bit_for_bit(name, tmp_path):
 
 def test_golden_cases_cover_every_scene_kind_and_observable():
     scenes = [load_scene(scene, over) for scene, over in golden.cases().values()]
-    assert {name for s in scenes for name in s.observe.requested} == set(OBSERVABLES)
+    assert {name for s in scenes for name in s.observe.names} == set(OBSERVABLES)
     seen = {
         "drive": {s.model.drive for s in scenes},
         "integrator": {s.run.integrator for s in scenes},

@@ -147,3 +147,16 @@ def test_scene_key_tables_in_the_docs_are_generated_from_the_dataclasses():
             if isinstance(kind, dict):
                 for sub in kind:
                     assert f"| `{key}` | `{sub}` |" in block, (section, key, sub)
+
+
+def test_a_scene_is_frozen_and_hashable():
+    import dataclasses
+
+    import pytest
+
+    from membrane_nb import scene
+
+    a, b = scene.load_scene("fig3-heterogeneous"), scene.load_scene("fig3-heterogeneous")
+    assert a == b and hash(a) == hash(b) and len({a, b}) == 1
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        a.observe.velocity = "piv"
