@@ -42,10 +42,10 @@ event.register("numba:compile", Listener())
 import membrane_nb.bench as b
 from membrane_nb.kernels import step
 t1 = time.perf_counter()
-e = b.Ensemble(b.bench_scene(N=16))
+e = b.init_state(b.bench_scene(N=16))
 t2 = time.perf_counter()
 n_before = len(units)
-e.advance(1)
+b.advance(e, 1)
 t3 = time.perf_counter()
 timers = list(step.advance_euler.get_metadata().values())[0]["timers"]
 print(json.dumps({"import": t1 - t0, "ensemble": t2 - t1, "first_advance": t3 - t2,

@@ -113,6 +113,8 @@ def main() -> int:
         )
         try:
             for scene in scenes:
+                if Path(scene).is_file():  # the runs happen in a temporary folder
+                    scene = str(Path(scene).resolve())
                 stem = Path(scene).stem  # a built-in name, or a scene file
                 new, old = tmp / f"{stem}-new.nc", tmp / f"{stem}-old.nc"
                 _run(ROOT, scene, new)

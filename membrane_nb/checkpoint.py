@@ -46,9 +46,14 @@ def load(path: str | Path, state: State, observer: Observer) -> None:
     ValueError
         The check-point belongs to a different scene.
     """
+    from .observables import VARIABLES
+
     with np.load(path) as z:
         if str(z["scene_text"]) != state.scene.text:
             raise ValueError(f"{path}: check-point belongs to a different scene")
+        unknown = sorted(k[4:] for k in z.files if k.startswith("rec:") and k[4:] not in VARIABLES)
+        if unknown:  # e.g. written before the renames of CHANGELOG.md, "Names"
+            raise ValueError(f"{path}: check-point records variables this version does not know ({', '.join(unknown)})")
         state.u[...] = z["u"]
         state.step = int(z["step"])
         state.status[...] = z["status"]

@@ -138,9 +138,9 @@ def advance(state: State, nsteps: int, clock: Clock | None = None) -> None:
         k = min(chunk, nsteps - done)
         if probe and k >= 2:
             _step_kernel(state, k - 1, clock)
-            before = edge_velocity(state)
+            before = edge_velocity(state, clock)
             _step_kernel(state, 1, clock)
-            check_period_two(state, before, edge_velocity(state))
+            check_period_two(state, before, edge_velocity(state, clock))
         else:
             _step_kernel(state, k, clock)
         done += k
@@ -155,21 +155,21 @@ def spring_forces(state: State, clock: Clock | None = None) -> np.ndarray:
     return out
 
 
-def drift_velocity(state: State, f_spring: np.ndarray | None = None) -> np.ndarray:
+def drift_velocity(state: State, f_spring: np.ndarray | None = None, clock: Clock | None = None) -> np.ndarray:
     """(R, 2, N, N) float64: V = (F_spring + F_ave) / c0 [a0/t0]; zero on a fixed far edge.
 
     ``f_spring`` is the state's spring force if already computed (:func:`spring_forces`).
     """
-    f = (spring_forces(state) if f_spring is None else f_spring).astype(np.float64)
+    f = (spring_forces(state, clock) if f_spring is None else f_spring).astype(np.float64)
     f[:, 0] += state.drive[None, :, None]
     v = f / state.scene.model.c0
     v[:, :, state.const.n_mobile :, :] = 0.0
     return v
 
 
-def edge_velocity(state: State) -> np.ndarray:
+def edge_velocity(state: State, clock: Clock | None = None) -> np.ndarray:
     """(R, 2, rows, N) drift velocity of the first (up to) three rows."""
-    return drift_velocity(state)[:, :, : min(3, state.scene.model.N)]
+    return drift_velocity(state, None, clock)[:, :, : min(3, state.scene.model.N)]
 
 
 def check_period_two(state: State, before: np.ndarray, after: np.ndarray) -> None:

@@ -109,24 +109,31 @@ class Ensemble:
 
     def drift_velocity(self, f_spring: np.ndarray | None = None) -> np.ndarray:
         """(R, 2, N, N) float64: V = (F_spring + F_ave) / c0 [a0/t0]; zero on a fixed far edge."""
-        return dynamics.drift_velocity(self.state, f_spring)
+        return dynamics.drift_velocity(self.state, f_spring, self.clock)
 
     def positions(self) -> np.ndarray:
         """(R, 2, N, N) float64: absolute positions R = reference lattice + u [a0]."""
         return self.state.positions()
 
-    def run(self, progress: Callable[[int, int], None] | None = None, stop_step: int | None = None) -> RunResult:
+    def run(self, progress: Callable[[int, int], None] | bool | None = None, stop_step: int | None = None) -> RunResult:
         """Run from the current step to ``t_end`` and record the scene's observables.
 
         Parameters
         ----------
-        progress : callable, optional
+        progress : callable or bool, optional
             Called as ``progress(step, end)`` after every piece of work (at most about 100 per
-            run), e.g. :func:`membrane_nb.progress.bar`.
+            run); True draws a tqdm bar (:func:`membrane_nb.progress.bar`).
         stop_step : int, optional
             Stop after this step instead (observations up to it are recorded),
             for example to write a check-point and continue later.
         """
+        if progress is False:
+            progress = None
+        if progress is True:
+            from .progress import bar
+
+            with bar(self.scene.name) as report:
+                return self.run(report, stop_step)
         state, observer = self.state, self.observer
         end = self.scene.run.n_steps if stop_step is None else min(stop_step, self.scene.run.n_steps)
         piece = max(1, end // 100)
@@ -138,7 +145,7 @@ class Ensemble:
                 self.advance(min(s - state.step, piece))
                 if progress is not None:
                     progress(state.step, end)
-            observer.at_step(state)
+            observer.at_step(state, self.clock)
         return self.result(wall=time.perf_counter() - wall0)
 
     def result(self, wall: float = math.nan) -> RunResult:

@@ -16,12 +16,12 @@ functions below are NumPy reductions evaluated at observation times only.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
 
-from .params import CorrelationSpec, OrderParameterSpec, Times, TractionSpec
+from .params import OBSERVABLE_KEYS, CorrelationSpec, ObserveParams, OrderParameterSpec, Times, TractionSpec
 
 # CF version of the files (io, sweep); cfchecker 4.1.0 checks up to CF-1.8 (tests/test_cf.py)
 CONVENTIONS = "CF-1.8"
@@ -190,17 +190,21 @@ def register(observable: Observable) -> Observable:
     """
     if observable.key in OBSERVABLES:
         raise ValueError(f"observable {observable.key} is already registered")
+    if hasattr(ObserveParams, observable.key) or observable.key in {f.name for f in fields(ObserveParams)}:
+        raise ValueError(f"observable key {observable.key} is taken by ObserveParams.{observable.key}")
     clash = [v.name for v in observable.variables if v.name in VARIABLES]
     if clash:
         raise ValueError(f"variable {clash[0]} is already recorded by another observable")
     OBSERVABLES[observable.key] = observable
     VARIABLES.update({v.name: v for v in observable.variables})
+    OBSERVABLE_KEYS[observable.key] = "velocity" in observable.needs
     return observable
 
 
 def unregister(key: str) -> None:
     """Remove a registered observable (for tests that register one of their own)."""
     o = OBSERVABLES.pop(key)
+    OBSERVABLE_KEYS.pop(key, None)
     for v in o.variables:
         VARIABLES.pop(v.name, None)
 
@@ -299,6 +303,7 @@ OBSERVABLES: dict[str, Observable] = {
 }
 
 VARIABLES: dict[str, Variable] = {v.name: v for o in OBSERVABLES.values() for v in o.variables}
+OBSERVABLE_KEYS.update({k: "velocity" in o.needs for k, o in OBSERVABLES.items()})
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,7 @@ from functools import cached_property
 import numpy as np
 
 from . import observables as obs
-from .dynamics import drift_velocity, spring_forces
+from .dynamics import Clock, drift_velocity, spring_forces
 from .params import Scene
 from .state import State
 
@@ -34,8 +34,16 @@ class Sample:
         The PIV interval [t0]; 0 for drift velocities.
     """
 
-    def __init__(self, state: State, needs: set[str], piv_start: np.ndarray | None = None, tau: float = 0.0):
+    def __init__(
+        self,
+        state: State,
+        needs: set[str],
+        piv_start: np.ndarray | None = None,
+        tau: float = 0.0,
+        clock: Clock | None = None,
+    ):
         self.state = state
+        self._clock = clock
         self._needs = frozenset(needs)
         self._piv_start = piv_start
         self._tau = tau
@@ -48,7 +56,7 @@ class Sample:
     def forces(self) -> np.ndarray:
         """(R, 2, N, N) net spring force [f0], in the state's precision."""
         self._allow("forces")
-        return spring_forces(self.state)
+        return spring_forces(self.state, self._clock)
 
     @cached_property
     def velocity(self) -> np.ndarray:
@@ -57,7 +65,7 @@ class Sample:
         if self._tau:  # PIV: the observer saved the start state tau earlier
             return (self.state.u.astype(np.float64) - self._piv_start) / self._tau
         forces = self.forces if "forces" in self._needs else None
-        return drift_velocity(self.state, forces)
+        return drift_velocity(self.state, forces, self._clock)
 
     @cached_property
     def positions(self) -> np.ndarray:
@@ -110,22 +118,25 @@ class Observer:
         """The steps in [start, end] at which the run must stop for the observer, and end."""
         return sorted({s for s in [*self.at, *self.piv_base, end] if start <= s <= end})
 
-    def at_step(self, state: State) -> None:
-        """Save a PIV start state and record the observations due at the state's step."""
+    def at_step(self, state: State, clock: Clock | None = None) -> None:
+        """Save a PIV start state and record the observations due at the state's step.
+
+        ``clock`` receives the first call of the spring-force kernel as compilation time.
+        """
         s = state.step
         if s in self.piv_base:
             self.piv_saved[self.piv_base[s]] = state.u.astype(np.float64)
         if s in self.at and s not in self.observed:
-            self.observe(state, self.at[s])
+            self.observe(state, self.at[s], clock)
             self.observed.add(s)
 
-    def observe(self, state: State, names: list[str]) -> None:
+    def observe(self, state: State, names: list[str], clock: Clock | None = None) -> None:
         """Record the observables ``names`` of the state now."""
         needs = set().union(*(obs.OBSERVABLES[n].needs for n in names))
         if self.tau_steps and "velocity" in needs:  # the start state was saved tau_steps ago (schedule)
-            sample = Sample(state, needs, self.piv_saved.pop(state.step), self.tau_steps * self.scene.run.dt)
+            sample = Sample(state, needs, self.piv_saved.pop(state.step), self.tau_steps * self.scene.run.dt, clock)
         else:
-            sample = Sample(state, needs)
+            sample = Sample(state, needs, clock=clock)
         for name in names:
             o = obs.OBSERVABLES[name]
             self.times[name].append(state.time)

@@ -262,6 +262,10 @@ class RunParams:
         return int(round(s))
 
 
+# the scene key of every registered observable -> whether it needs velocities; filled by
+# membrane_nb.observables.register (params knows no observable itself)
+OBSERVABLE_KEYS: dict[str, bool] = {}
+
 _TIMES = _meta("t0", "observation times", "times", "whole numbers of steps in [0, t_end]")
 
 
@@ -402,8 +406,10 @@ class ObserveParams:
         )
 
     def __getattr__(self, name: str):
-        if name.startswith("__"):
-            raise AttributeError(name)
+        # only a registered observable's key reads its spec (before membrane_nb.observables is
+        # imported, as params alone is, there is no registry to check against: spec(name) then)
+        if name.startswith("__") or (OBSERVABLE_KEYS and name not in OBSERVABLE_KEYS):
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
         spec = dict(self.__dict__.get("requested", ())).get(name)
         return spec if spec is not None else (False if name == "network" else None)
 
@@ -457,6 +463,12 @@ class Scene:
             seen: dict[int, float] = {}
             for t in spec.times:
                 _require(0 <= t <= r.t_end, key, f"time {t:g} is outside [0, t_end = {r.t_end:g}]")
+                if o.velocity == "piv" and OBSERVABLE_KEYS.get(name, True):  # it needs velocities
+                    _require(
+                        t >= o.piv_interval - 1e-12,
+                        key,
+                        f"time {t:g} is earlier than observe.piv_interval = {o.piv_interval:g}",
+                    )
                 if r.auto_dt:
                     continue
                 s = r.step_of(t, key)
@@ -468,14 +480,12 @@ class Scene:
                         "list each observation time once"
                     )
                 seen[s] = t
-                if o.velocity == "piv" and name != "traction":
-                    _require(
-                        t >= o.piv_interval - 1e-12,
-                        key,
-                        f"time {t:g} is earlier than observe.piv_interval = {o.piv_interval:g}",
-                    )
         if o.velocity == "piv" and not r.auto_dt:
-            r.step_of(o.piv_interval, "observe.piv_interval")
+            _require(
+                r.step_of(o.piv_interval, "observe.piv_interval") >= 1,
+                "observe.piv_interval",
+                f"must be at least one step, run.dt = {r.dt:g}, got {o.piv_interval:g}",
+            )
         for name, spec in o.timed().items():
             spec.check(m, f"observe.{name}")
 

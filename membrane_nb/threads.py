@@ -101,11 +101,12 @@ def _signals_after() -> Iterator[None]:
         return
     seen: list[int] = []
     old = {}
-    for s in _DEFERRED:
-        handler = signal.getsignal(s)
-        if callable(handler) or handler == signal.default_int_handler:
-            old[s] = signal.signal(s, lambda signum, frame: seen.append(signum))
-    try:
+    try:  # from the first swap on: a signal during the swaps still finds every handler restored
+        for s in _DEFERRED:
+            handler = signal.getsignal(s)
+            if callable(handler) or handler == signal.default_int_handler:
+                old[s] = handler
+                signal.signal(s, lambda signum, frame: seen.append(signum))
         yield
     finally:
         for s, handler in old.items():

@@ -125,3 +125,26 @@ def test_different_seeds_differ_and_same_seed_repeats():
     np.testing.assert_array_equal(a.u, b.u)
     assert not np.allclose(a.u, c.u)
     assert not np.array_equal(a.kappa, c.kappa)
+
+
+def test_a_checkpoint_with_records_this_version_does_not_know_is_refused(tmp_path):
+    import numpy as np
+    import pytest
+
+    from membrane_nb.engine import Ensemble
+
+    from .conftest import tiny_scene
+
+    sc = tiny_scene(**{"observe.row_velocity.times": [0.5, 1.0]})
+    first = Ensemble(sc)
+    first.run(stop_step=6)
+    path = tmp_path / "state.npz"
+    first.save_checkpoint(path)
+    with np.load(path) as z:
+        arrays = {("rec:vx_row" if k == "rec:row_velocity" else k): z[k] for k in z.files}
+    np.savez(tmp_path / "old.npz", **arrays)  # as written before the renames
+    with pytest.raises(ValueError, match=r"does not know \(vx_row\)"):
+        Ensemble(sc).load_checkpoint(tmp_path / "old.npz")
+    again = Ensemble(sc)
+    again.load_checkpoint(path)
+    assert again.run(progress=True).data["row_velocity"].shape == (2, 2, 8)  # a tqdm bar, as before

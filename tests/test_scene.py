@@ -160,3 +160,21 @@ def test_a_scene_is_frozen_and_hashable():
     assert a == b and hash(a) == hash(b) and len({a, b}) == 1
     with pytest.raises(dataclasses.FrozenInstanceError):
         a.observe.velocity = "piv"
+
+
+def test_piv_interval_shorter_than_a_step_is_refused_and_typos_are_attribute_errors():
+    import pytest
+
+    from membrane_nb import observables, scene
+    from membrane_nb.params import SceneError, Times
+
+    base = {"model": {"N": 4}, "run": {"t_end": 1.0, "dt": 0.1}, "observe": {"row_velocity": {"times": [1.0]}}}
+    with pytest.raises(SceneError, match="observe.piv_interval: must be at least one step"):
+        scene.load_scene({**base, "observe": {**base["observe"], "velocity": "piv", "piv_interval": 1e-9}})
+    sc = scene.load_scene(base)
+    assert sc.observe.traction is None and sc.observe.network is False
+    with pytest.raises(AttributeError, match="row_velocty"):
+        sc.observe.row_velocty  # noqa: B018
+    toy = observables.Observable("velocity", (), frozenset(), lambda s, spec: {}, Times, "", "")
+    with pytest.raises(ValueError, match="taken by ObserveParams.velocity"):
+        observables.register(toy)

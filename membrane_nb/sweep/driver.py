@@ -201,8 +201,8 @@ def _per_point(dsets: list[xr.Dataset], pts: list[Point], gdims: tuple[str, ...]
 def combine(cfg: SweepConfig, out_dir: str | Path) -> xr.Dataset:
     """Combine the point files of a finished sweep into one labelled dataset.
 
-    The grid axes come first (``kappa`` pairs become ``kappa`` with
-    coordinates ``kappa_min``/``kappa_max``), then each observable's own dims.
+    The grid axes come first (a ``kappa`` axis of [kappa_min, kappa_max] pairs is an index
+    with coordinates ``kappa_min``/``kappa_max``), then each observable's own dims.
     What may differ between points is a variable over the grid dims, never a
     global attribute: the time step and integrator each point ran with
     (``dt``, ``integrator``; they differ with ``run.dt: auto``, whose choice is

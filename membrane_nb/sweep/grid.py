@@ -18,7 +18,8 @@ from typing import Protocol
 from .. import __version__
 
 # bump when a change makes old point files incompatible
-FORMAT = "membrane_nb-point-1/" + ".".join(__version__.split(".")[:2])
+# (2: the variable renames of CHANGELOG.md, "Names")
+FORMAT = "membrane_nb-point-2/" + ".".join(__version__.split(".")[:2])
 
 
 @dataclass(frozen=True)
