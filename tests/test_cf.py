@@ -165,7 +165,8 @@ def _expected_model_units(f: netCDF4.Dataset) -> dict[str, str]:
     want = {name: spec.model_units for name, spec in obs.VARIABLES.items()}
     want.update({obs.time_dim(o): "t0" for o in obs.OBSERVABLES})
     want.update({p.name: p.metadata["units"] or "1" for p in dataclasses.fields(ModelParams)})
-    want.update(kappa_min="f0/a0", kappa_max="f0/a0", dt="t0")
+    # in a sweep the kappa axis is an index (dimensionless) whose stiffness ranges are kappa_min, kappa_max
+    want.update(kappa="1", kappa_min="f0/a0", kappa_max="f0/a0", dt="t0")
     return {name: want.get(name, "1") for name in f.variables}
 
 
