@@ -148,3 +148,46 @@ def test_a_checkpoint_with_records_this_version_does_not_know_is_refused(tmp_pat
     again = Ensemble(sc)
     again.load_checkpoint(path)
     assert again.run(progress=True).data["row_velocity"].shape == (2, 2, 8)  # a tqdm bar, as before
+
+
+def test_a_truncated_foreign_or_mismatched_checkpoint_is_refused_and_nothing_is_loaded(tmp_path):
+    import numpy as np
+    import pytest
+
+    from membrane_nb import checkpoint
+    from membrane_nb.engine import Ensemble
+
+    from .conftest import tiny_scene
+
+    sc = tiny_scene(**{"observe.row_velocity.times": [0.5, 1.0]})
+    first = Ensemble(sc)
+    first.run(stop_step=6)
+    good = tmp_path / "state.npz"
+    first.save_checkpoint(good)
+    with np.load(good) as z:
+        arrays = {k: z[k] for k in z.files}
+    cases = {
+        "truncated": good.read_bytes()[: good.stat().st_size // 2],
+        "not a check-point": b"not a zip file at all",
+    }
+    for name, data in cases.items():
+        (tmp_path / f"{name}.npz").write_bytes(data)
+    np.savez(tmp_path / "foreign.npz", x=np.zeros(3))
+    np.savez(tmp_path / "version.npz", **{**arrays, "version": np.array("0.0.1")})
+    np.savez(tmp_path / "layout.npz", **{**arrays, "u": arrays["u"].astype(np.float32)})
+    np.savez(tmp_path / "scene.npz", **{**arrays, "scene_text": np.array("model: {N: 9}\n")})
+    expected = {
+        "truncated": "not a readable check-point",
+        "not a check-point": "not a readable check-point",
+        "foreign": "not a check-point of format membrane_nb-checkpoint-1",
+        "version": "written by membrane_nb 0.0.1",
+        "layout": "state float32",
+        "scene": "belongs to a different scene",
+    }
+    for name, message in expected.items():
+        fresh = Ensemble(sc)
+        before = fresh.u.copy()
+        with pytest.raises(checkpoint.CheckpointError, match=message) as exc:
+            fresh.load_checkpoint(tmp_path / f"{name}.npz")
+        assert "\n" not in str(exc.value) and str(tmp_path / f"{name}.npz") in str(exc.value)
+        assert fresh.step == 0 and np.array_equal(fresh.u, before)  # nothing was applied
