@@ -127,22 +127,22 @@ def test_different_seeds_differ_and_same_seed_repeats():
     assert not np.array_equal(a.kappa, c.kappa)
 
 
-def test_a_checkpoint_with_records_this_version_does_not_know_is_refused(tmp_path):
-    import numpy as np
-    import pytest
-
-    from membrane_nb.engine import Ensemble
-
-    from .conftest import tiny_scene
-
+def _checkpoint_at_step_6(tmp_path):
+    """A tiny scene, the check-point of its run stopped at step 6, and that file's arrays."""
     sc = tiny_scene(**{"observe.row_velocity.times": [0.5, 1.0]})
     first = Ensemble(sc)
     first.run(stop_step=6)
     path = tmp_path / "state.npz"
     first.save_checkpoint(path)
     with np.load(path) as z:
-        arrays = {("rec:vx_row" if k == "rec:row_velocity" else k): z[k] for k in z.files}
-    np.savez(tmp_path / "old.npz", **arrays)  # as written before the renames
+        arrays = {k: z[k] for k in z.files}
+    return sc, path, arrays
+
+
+def test_a_checkpoint_with_records_this_version_does_not_know_is_refused(tmp_path):
+    sc, path, arrays = _checkpoint_at_step_6(tmp_path)
+    old = {("rec:vx_row" if k == "rec:row_velocity" else k): v for k, v in arrays.items()}
+    np.savez(tmp_path / "old.npz", **old)  # as written before the renames
     with pytest.raises(ValueError, match=r"does not know \(vx_row\)"):
         Ensemble(sc).load_checkpoint(tmp_path / "old.npz")
     again = Ensemble(sc)
@@ -151,21 +151,9 @@ def test_a_checkpoint_with_records_this_version_does_not_know_is_refused(tmp_pat
 
 
 def test_a_truncated_foreign_or_mismatched_checkpoint_is_refused_and_nothing_is_loaded(tmp_path):
-    import numpy as np
-    import pytest
-
     from membrane_nb import checkpoint
-    from membrane_nb.engine import Ensemble
 
-    from .conftest import tiny_scene
-
-    sc = tiny_scene(**{"observe.row_velocity.times": [0.5, 1.0]})
-    first = Ensemble(sc)
-    first.run(stop_step=6)
-    good = tmp_path / "state.npz"
-    first.save_checkpoint(good)
-    with np.load(good) as z:
-        arrays = {k: z[k] for k in z.files}
+    sc, good, arrays = _checkpoint_at_step_6(tmp_path)
     cases = {
         "truncated": good.read_bytes()[: good.stat().st_size // 2],
         "not a check-point": b"not a zip file at all",
