@@ -2,16 +2,17 @@
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import xarray as xr
 
-from .engine import Ensemble
 from .io import to_dataset
 from .params import Scene, SceneError
 from .progress import bar
+from .restart import DEFAULT_EVERY, discard, execute
 from .scene import DEFAULT_SCENE, load_scene, require_observables
 
 
@@ -21,6 +22,9 @@ def run(
     *,
     progress: bool = False,
     include_timing: bool = True,
+    checkpoint: str | Path | None = None,
+    checkpoint_every: float | None = None,
+    continue_from: str | Path | None = None,
     **params: Any,
 ) -> xr.Dataset:
     """Run a scene and return its labelled dataset.
@@ -36,6 +40,20 @@ def run(
         Show a tqdm progress bar.
     include_timing : bool
         Put wall time and throughput into the attributes.
+    checkpoint : path, optional
+        A check-point file (``.npz``). If it exists, the run resumes from it (one line on
+        standard error says from when); it is written every ``checkpoint_every`` seconds of
+        wall time and before SIGINT (Ctrl-C), SIGTERM or SIGHUP end the run, and removed when
+        the run completes (the returned dataset then holds everything). A check-point of
+        another scene, package version or state layout raises
+        :class:`~membrane_nb.checkpoint.CheckpointError`.
+    checkpoint_every : float, optional
+        Seconds between check-points (default 300 with ``checkpoint``).
+    continue_from : path, optional
+        A run file recorded with ``observe.final_state: true``: the run starts from its final
+        state and its observations are copied, so the result equals a run of ``scene`` from
+        t = 0, bit for bit. ``scene`` must equal the stored scene except for a later
+        ``run.t_end`` (and observations after the stored run's end).
     **params
         Bare keys as shorthand for overrides, e.g. ``N=32, dt=0.05``.
 
@@ -75,6 +93,18 @@ def run(
         raise SceneError(f"{both[0]}: set twice (in overrides and as a keyword); set it once")
     merged.update(params)
     sc = require_observables(load_scene(scene, merged))
+    if checkpoint is not None and checkpoint_every is None:
+        checkpoint_every = DEFAULT_EVERY
     with bar(sc.name, enabled=progress) as report:
-        result = Ensemble(sc).run(progress=report)
-    return to_dataset(result, include_timing=include_timing)
+        result = execute(
+            sc,
+            checkpoint=checkpoint,
+            checkpoint_every=checkpoint_every,
+            continue_from=continue_from,
+            progress=report,
+            say=lambda line: print(line, file=sys.stderr),
+        )
+    ds = to_dataset(result, include_timing=include_timing)
+    if checkpoint is not None:
+        discard(checkpoint)
+    return ds

@@ -5,6 +5,10 @@ start states it is waiting on, atomically; :func:`load` restores them into a sta
 observer of the same scene, so that the run continues with the same random numbers (the noise
 counter is the step) and the same records.
 
+:class:`Periodic` decides when to save during a run: every ``every`` seconds of wall time, and
+before a SIGINT, SIGTERM or SIGHUP takes effect (the signal is held while the run finishes its
+piece of work, the check-point is written, and then the signal has its usual effect).
+
 A check-point names its format (:data:`FORMAT`), the package version and the state's layout
 (dtype and shape of ``u``); :func:`load` refuses, with a one-line :class:`CheckpointError`, a
 file that is not a check-point, is truncated, or was written for another scene, another version
@@ -13,6 +17,9 @@ or another layout. It never loads part of one.
 
 from __future__ import annotations
 
+import signal
+import threading
+import time
 from collections import defaultdict
 from pathlib import Path
 
@@ -25,6 +32,11 @@ from .state import State
 
 # bump when the arrays a check-point holds change meaning
 FORMAT = "membrane_nb-checkpoint-1"
+# seconds of wall time between check-points when none is given (docs/performance.md: a save of
+# N = 512, R = 64 takes about a second, under 1 % of this interval)
+DEFAULT_EVERY = 300.0
+# the signals held until a check-point is written
+SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
 
 
 class CheckpointError(ValueError):
@@ -110,3 +122,115 @@ def load(path: str | Path, state: State, observer: Observer) -> None:
             observer.records[key[4:]] = list(value)
         elif key.startswith("time:"):
             observer.times[key[5:]] = [float(t) for t in value]
+
+
+def stale_partials(path: str | Path) -> list[Path]:
+    """Temporary files of ``path`` left by a process killed while writing it (see ``files.atomic_write``)."""
+    from .files import partial_prefix
+
+    path = Path(path)
+    return sorted(path.parent.glob(f"{partial_prefix(path)}*.part"))
+
+
+class Periodic:
+    """Write a run's check-point every ``every`` seconds of wall time and before a signal acts.
+
+    Use it as a context manager around the run and call :meth:`poll` wherever the state and
+    the observer are consistent (between two pieces of kernel work, after an observation). In
+    the main thread, SIGINT, SIGTERM and SIGHUP are recorded instead of acting while the block
+    runs (a signal that is ignored stays ignored); the next :meth:`poll` writes the check-point
+    and then puts the previous handlers back and raises the signal again, so that it has its
+    usual effect (an interruption, or the end of the process), one piece of work later.
+
+    Parameters
+    ----------
+    path : str or Path
+        The check-point file (``.npz``), written atomically: a kill during a write leaves the
+        previous check-point in place.
+    every : float
+        Seconds of wall time between check-points (> 0).
+
+    Attributes
+    ----------
+    saves : int
+        Check-points written so far.
+    save_seconds : float
+        Wall time spent writing them [s].
+    """
+
+    def __init__(self, path: str | Path, every: float = DEFAULT_EVERY) -> None:
+        if not every > 0:
+            raise ValueError(f"check-point interval must be > 0 seconds, got {every}")
+        self.path = Path(path)
+        self.every = float(every)
+        self.saves = 0
+        self.save_seconds = 0.0
+        self._last = time.monotonic()
+        self._seen: list[int] = []
+        self._old: dict[int, object] = {}
+
+    def __enter__(self) -> Periodic:
+        self._last = time.monotonic()
+        self._install()
+        return self
+
+    def _install(self) -> None:
+        if threading.current_thread() is not threading.main_thread():
+            return  # signals are delivered to the main thread only
+        try:
+            for s in SIGNALS:
+                handler = signal.getsignal(s)
+                if handler is signal.SIG_IGN or handler is None:
+                    continue
+                self._old[s] = handler
+                signal.signal(s, self._record)
+        except BaseException:
+            self._restore()
+            raise
+
+    def __exit__(self, *exc) -> None:
+        self._restore()
+        self._deliver()
+
+    def _record(self, signum, frame) -> None:
+        self._seen.append(signum)
+
+    def _restore(self) -> None:
+        while self._old:
+            s, handler = self._old.popitem()
+            signal.signal(s, handler)
+
+    def _deliver(self) -> None:
+        seen = list(dict.fromkeys(self._seen))
+        self._seen.clear()
+        for s in seen:
+            signal.raise_signal(s)
+
+    @property
+    def interrupted(self) -> bool:
+        """A signal arrived and waits for the next :meth:`poll`."""
+        return bool(self._seen)
+
+    def poll(self, state: State, observer: Observer) -> None:
+        """Save if the interval has passed or a signal waits; then let a waiting signal act."""
+        if not (self._seen or time.monotonic() - self._last >= self.every):
+            return
+        self.save(state, observer)
+        if self._seen:
+            self._restore()
+            try:
+                self._deliver()
+            except BaseException as exc:  # the signal's interruption: say what it kept
+                exc.kept_note = (
+                    f"check-point {self.path} kept at t = {state.time:g}; run the same command again to resume"
+                )
+                raise
+            self._install()  # a handler that did not stop the run: go on holding signals
+
+    def save(self, state: State, observer: Observer) -> None:
+        """Write the check-point now."""
+        t0 = time.perf_counter()
+        save(self.path, state, observer)
+        self.save_seconds += time.perf_counter() - t0
+        self.saves += 1
+        self._last = time.monotonic()

@@ -79,6 +79,19 @@ def _parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--force", action="store_true", help="overwrite an existing output file")
     r.add_argument("--progress", action="store_true", help="show a progress bar")
+    r.add_argument(
+        "--checkpoint-every",
+        type=_seconds,
+        metavar="SECONDS",
+        help="write OUTPUT.checkpoint every SECONDS of wall time and on SIGTERM, SIGHUP or Ctrl-C; "
+        "the same command resumes from it",
+    )
+    r.add_argument("--fresh", action="store_true", help="discard OUTPUT.checkpoint and start from t = 0")
+    r.add_argument(
+        "--continue-from",
+        metavar="RUN.nc",
+        help="continue a run recorded with observe.final_state: true to this scene's later run.t_end",
+    )
     sub.add_parser("scenes", help="list the built-in scenes")
     f = sub.add_parser("figures", help="draw the paper's panels that a run dataset supports (PNG)")
     f.add_argument("result", help="netCDF file written by membrane-nb run")
@@ -93,13 +106,33 @@ def _parser() -> argparse.ArgumentParser:
     ex.add_argument("--scheduler", help="address of an existing dask scheduler")
     w.add_argument("--force", action="store_true", help="replace a sweep.nc of a different sweep in the folder")
     w.add_argument("--no-progress", action="store_true", help="no progress bar")
+    w.add_argument(
+        "--checkpoint-every",
+        type=_seconds,
+        metavar="SECONDS",
+        help="check-point every running point into the folder every SECONDS; a rerun continues from them",
+    )
     return p
 
 
+def _seconds(text: str) -> float:
+    """``--checkpoint-every``: a number of seconds > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not (value > 0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"must be a number of seconds > 0, got {text!r}")
+    return value
+
+
 def _run(args) -> int:
-    from .api import run
+    from .checkpoint import CheckpointError
     from .files import check_output_file
-    from .io import write_netcdf
+    from .io import to_dataset, write_netcdf
+    from .params import SceneError
+    from .progress import bar
+    from .restart import checkpoint_path, discard, execute
     from .scene import load_scene, parse_assignment, require_observables, resolve_source
     from .stats import summary_lines
 
@@ -107,10 +140,29 @@ def _run(args) -> int:
     source = resolve_source(args.scene)
     scene = load_scene(args.scene, overrides)
     out = args.output if args.output is not None else f"{scene.name}.nc"
-    check_output_file(out, force=args.force, inputs=[source] if source else [], what="-o")
+    inputs = [p for p in (source, args.continue_from) if p]
+    check_output_file(out, force=args.force, inputs=inputs, what="-o")
+    if args.continue_from is not None and not Path(args.continue_from).is_file():
+        raise FileNotFoundError(f"--continue-from {args.continue_from}: no such file")
     require_observables(scene)
-    ds = run(scene, progress=args.progress)
+    ckpt = checkpoint_path(out)
+    if args.fresh:
+        discard(ckpt)
+    with bar(scene.name, enabled=args.progress) as report:
+        try:
+            result = execute(
+                scene,
+                checkpoint=ckpt,
+                checkpoint_every=args.checkpoint_every,
+                continue_from=args.continue_from,
+                progress=report,
+                say=print,
+            )
+        except CheckpointError as exc:
+            raise SceneError(f"{exc}; pass --fresh to discard it and start from t = 0") from None
+    ds = to_dataset(result)
     path = write_netcdf(ds, out, force=args.force)
+    discard(ckpt)
     try:
         for line in summary_lines(ds):
             print(line)
@@ -134,7 +186,13 @@ def _sweep(args) -> int:
         check_output_file(Path(out) / SWEEP_FILE, force=True, inputs=inputs, what="-o", example=SWEEP_FILE)
     t0 = time.perf_counter()
     path = run_sweep(
-        cfg, out, workers=args.workers, scheduler=args.scheduler, progress=not args.no_progress, force=args.force
+        cfg,
+        out,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        progress=not args.no_progress,
+        force=args.force,
+        checkpoint_every=args.checkpoint_every,
     )
     n = 1
     for s in cfg.shape:
@@ -185,9 +243,9 @@ def _error(message: str) -> None:
 
 def _kept(exc: BaseException) -> str:
     """What an interrupted or failed command kept: a sweep's points, or an output already in place."""
-    note = getattr(exc, "sweep_note", None)
-    if note:
-        return f"; {note}"
+    notes = [n for n in (getattr(exc, "sweep_note", None), getattr(exc, "kept_note", None)) if n]
+    if notes:
+        return "; " + "; ".join(notes)
     written = getattr(exc, "written", None)
     return f"; {written} had been written completely before" if written else "; nothing was written"
 

@@ -116,6 +116,11 @@ def _step_kernel(state: State, nsteps: int, clock: Clock | None) -> None:
         )
 
 
+def chunk_steps(state: State) -> int:
+    """Steps per kernel call: about :data:`CHUNK_BOND_UPDATES` bond updates, at least one."""
+    return max(1, int(CHUNK_BOND_UPDATES / (state.lattice.n_bonds * len(state.realizations))))
+
+
 def advance(state: State, nsteps: int, clock: Clock | None = None) -> None:
     """Advance every realization by ``nsteps`` steps (in chunks); raise on divergence.
 
@@ -131,7 +136,7 @@ def advance(state: State, nsteps: int, clock: Clock | None = None) -> None:
     InstabilityError
         The first rows oscillate with period two.
     """
-    chunk = max(1, int(CHUNK_BOND_UPDATES / (state.lattice.n_bonds * len(state.realizations))))
+    chunk = chunk_steps(state)
     probe = state.scene.run.dt > state.scene.model.dt_bound
     done = 0
     while done < nsteps:

@@ -9,6 +9,7 @@ saves and restores it. Progress is reported through a callback, so the engine dr
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from collections.abc import Callable
@@ -115,17 +116,26 @@ class Ensemble:
         """(R, 2, N, N) float64: absolute positions R = reference lattice + u [a0]."""
         return self.state.positions()
 
-    def run(self, progress: Callable[[int, int], None] | bool | None = None, stop_step: int | None = None) -> RunResult:
+    def run(
+        self,
+        progress: Callable[[int, int], None] | bool | None = None,
+        stop_step: int | None = None,
+        checkpoints: checkpoint.Periodic | None = None,
+    ) -> RunResult:
         """Run from the current step to ``t_end`` and record the scene's observables.
 
         Parameters
         ----------
         progress : callable or bool, optional
-            Called as ``progress(step, end)`` after every piece of work (at most about 100 per
-            run); True draws a tqdm bar (:func:`membrane_nb.progress.bar`).
+            Called as ``progress(step, end)`` at the start and after every piece of work (at
+            most about 100 per run without check-points); True draws a tqdm bar
+            (:func:`membrane_nb.progress.bar`). A resumed run starts at its resumed step.
         stop_step : int, optional
             Stop after this step instead (observations up to it are recorded),
             for example to write a check-point and continue later.
+        checkpoints : membrane_nb.checkpoint.Periodic, optional
+            Writes check-points during the run: the pieces of work are then at most one kernel
+            chunk (about 0.1 s), so that a signal is answered with a check-point within that.
         """
         if progress is False:
             progress = None
@@ -133,20 +143,33 @@ class Ensemble:
             from .progress import bar
 
             with bar(self.scene.name) as report:
-                return self.run(report, stop_step)
+                return self.run(report, stop_step, checkpoints)
         state, observer = self.state, self.observer
         end = self.scene.run.n_steps if stop_step is None else min(stop_step, self.scene.run.n_steps)
         piece = max(1, end // 100)
+        if checkpoints is not None:
+            piece = min(piece, dynamics.chunk_steps(state))
         wall0 = time.perf_counter()
+        start = state.step
         if progress is not None:
             progress(state.step, end)
-        for s in observer.stops(state.step, end):
-            while state.step < s:
-                self.advance(min(s - state.step, piece))
-                if progress is not None:
-                    progress(state.step, end)
-            observer.at_step(state, self.clock)
-        return self.result(wall=time.perf_counter() - wall0)
+        with checkpoints if checkpoints is not None else contextlib.nullcontext():
+            for s in observer.stops(state.step, end):
+                while state.step < s:
+                    self.advance(min(s - state.step, piece))
+                    if progress is not None:
+                        progress(state.step, end)
+                    if checkpoints is not None:
+                        checkpoints.poll(state, observer)
+                observer.at_step(state, self.clock)
+                if checkpoints is not None:
+                    checkpoints.poll(state, observer)
+        result = self.result(wall=time.perf_counter() - wall0)
+        result.stats["resumed_from_step"] = start
+        if checkpoints is not None:
+            result.stats["checkpoint_saves"] = checkpoints.saves
+            result.stats["checkpoint_seconds"] = checkpoints.save_seconds
+        return result
 
     def result(self, wall: float = math.nan) -> RunResult:
         """The recorded observables so far, stacked along their time axes."""

@@ -34,7 +34,7 @@ def estimate(scene: Scene) -> dict[str, float]:
         temporaries of their computation), ``scratch`` (per-thread kernel
         buffers and the force and velocity fields of one observation),
         ``records`` (the timed observables twice, as recorded and stacked into
-        the dataset, and the network tables) and ``total``, the peak: state
+        the dataset, and the network tables and the final state) and ``total``, the peak: state
         and the lasting per-bond arrays plus the largest of the parts that do
         not live at the same time.
     """
@@ -69,7 +69,8 @@ def estimate(scene: Scene) -> dict[str, float]:
     if o.snapshot is not None:
         rec += len(o.snapshot.times) * R * C * 2 * 2 * f64
     network = 2 * R * B * f64 + R * C * 2 * f64 + 2 * B * f64 if o.network else 0
-    records = 2 * rec + network  # at the end: as recorded, stacked, and the network tables
+    final = R * 2 * C * isz if o.final_state else 0
+    records = 2 * rec + network + final  # at the end: as recorded, stacked, and the network tables
     # the peak: what lives throughout, plus the larger of the draw's temporaries and the run's
     peak = state + bonds + max(setup, scratch + rec, records)
 

@@ -178,6 +178,13 @@ def _network(sample, spec) -> dict[str, np.ndarray]:
     }
 
 
+def _final_state(sample, spec) -> dict[str, np.ndarray]:
+    """The state a later run continues from: u in the run's precision and the step (noise counter)."""
+    state = sample.state
+    u = state.u.reshape(state.u.shape[0], 2, -1).transpose(0, 2, 1).copy()
+    return {"final_displacement": u, "final_step": np.int64(state.step)}
+
+
 def _observable(key, needs, compute, spec, doc, form, *variables, **kw) -> Observable:
     return Observable(key, tuple(variables), frozenset(needs), compute, spec, doc, form, **kw)
 
@@ -298,6 +305,26 @@ OBSERVABLES: dict[str, Observable] = {
             _V("bond_stiffness", (_R, "bond"), "f0/a0", "bond stiffness kappa_ij"),
             _V("bond_rest_length", (_R, "bond"), "a0", "bond rest length a0_ij"),
             _V("position0", (_R, "cell", "component"), "a0", "equilibrium position (after the epsilon shift)"),
+        ),
+        _observable(
+            "final_state",
+            (),
+            _final_state,
+            None,
+            "the state at t_end, which `--continue-from` continues",
+            "`true`",
+            _V(
+                "final_displacement",
+                (_R, "cell", "component"),
+                "a0",
+                "displacement u from the perfect lattice at t_end, in the run's precision",
+            ),
+            _V(
+                "final_step",
+                (),
+                "1",
+                "steps done at t_end: the counter of the random streams' next step",
+            ),
         ),
     )
 }

@@ -374,9 +374,9 @@ class ObserveParams:
 
     ``requested`` pairs the scene key of each requested observable (see
     :data:`membrane_nb.observables.OBSERVABLES`) with its spec (a :class:`Times`) or with True
-    for one without times (``network``); a mapping given here is stored as such pairs, so that
+    for one without times (``network``, ``final_state``); a mapping given here is stored as such pairs, so that
     a scene stays hashable. An observable that is not requested is not computed at all;
-    ``observe.<key>`` reads its spec, or None (False for ``network``).
+    ``observe.<key>`` reads its spec, or None (False for ``network`` and ``final_state``).
     """
 
     requested: tuple[tuple[str, Times | bool], ...] = ()
@@ -411,7 +411,7 @@ class ObserveParams:
         if name.startswith("__") or (OBSERVABLE_KEYS and name not in OBSERVABLE_KEYS):
             raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
         spec = dict(self.__dict__.get("requested", ())).get(name)
-        return spec if spec is not None else (False if name == "network" else None)
+        return spec if spec is not None else (False if name in ("network", "final_state") else None)
 
     @property
     def names(self) -> tuple[str, ...]:

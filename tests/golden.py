@@ -61,6 +61,11 @@ EXTRA: dict[str, dict] = {
         "run": {"t_end": 1.5, "dt": 0.05, "integrator": "heun", "realizations": 3, "seed": 17, "first_realization": 4},
         "observe": {"network": True, "traction": {"layers": [0, 5], "times": [0.0, 1.5]}, "snapshot": {"times": [1.5]}},
     },
+    "euler-float32-final-state": {
+        "model": {"N": 6, "drive": "pm", "sigma": 0.1, "kappa": [0.25, 0.75], "epsilon": 0.1},
+        "run": {"t_end": 1.0, "dt": 0.1, "precision": "float32", "realizations": 2, "seed": 11},
+        "observe": {"final_state": True, "row_velocity": {"times": [1.0]}},
+    },
     "euler-float32-traction": {
         "model": {"N": 8, "drive": "ldm", "kappa": 0.5, "sigma": 0.1, "delta": 0.1},
         "run": {"t_end": 2.0, "dt": 0.1, "precision": "float32", "realizations": 2, "seed": 3},

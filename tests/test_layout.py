@@ -31,10 +31,25 @@ ALLOWED = {
     "units": set(),
     "theory": set(),
     "figures": {"files", "io", "params", "scene", "theory"},
-    "api": {"engine", "io", "scene", "params", "progress"},
-    "sweep": {"engine", "files", "io", "memory", "observables", "params", "scene", "sweep"},
+    "restart": {"checkpoint", "engine", "io", "observables", "params", "scene"},
+    "api": {"io", "scene", "params", "progress", "restart"},
+    "sweep": {"engine", "files", "io", "memory", "observables", "params", "restart", "scene", "sweep"},
     "bench": {"dynamics", "files", "lattice", "model", "scene", "state", "threads"},
-    "cli": {"api", "bench", "engine", "figures", "files", "io", "params", "scene", "stats", "sweep"},
+    "cli": {
+        "api",
+        "bench",
+        "checkpoint",
+        "engine",
+        "figures",
+        "files",
+        "io",
+        "params",
+        "progress",
+        "restart",
+        "scene",
+        "stats",
+        "sweep",
+    },
 }
 
 

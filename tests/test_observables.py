@@ -115,6 +115,7 @@ def test_dataset_follows_the_registry(tmp_path):
                 "velocity_correlation": {"rows": [2, 5], "times": [1.0], "max_lag": 3},
                 "snapshot": {"times": [1.0]},
                 "network": True,
+                "final_state": True,
             }
         )
     )

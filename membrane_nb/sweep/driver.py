@@ -19,11 +19,12 @@ import numpy as np
 import xarray as xr
 import yaml
 
-from ..engine import DivergenceError, Ensemble
+from ..engine import DivergenceError
 from ..files import file_lock, partial_prefix
 from ..io import open_run, write_netcdf
 from ..observables import unit_attrs
 from ..params import ModelParams, SceneError
+from ..restart import CheckpointError, checkpoint_path, discard, execute
 from ..scene import load_scene
 from .config import SweepConfig
 from .grid import Point, points
@@ -64,7 +65,7 @@ def _remove_partials(out_dir: Path, key: str) -> None:
         tmp.unlink(missing_ok=True)
 
 
-def run_point(raw: dict, key: str, out_dir: str, wait: bool = False) -> dict:
+def run_point(raw: dict, key: str, out_dir: str, wait: bool = False, checkpoint_every: float | None = None) -> dict:
     """Run one grid point and write its dataset to ``out_dir/point-<key>.nc``.
 
     Idempotent and safe for concurrent use: the point is run under an
@@ -83,36 +84,56 @@ def run_point(raw: dict, key: str, out_dir: str, wait: bool = False) -> dict:
     wait : bool
         Wait for another process that holds the point's lock (and then skip the
         point if that process finished it) instead of returning at once.
+    checkpoint_every : float, optional
+        Write the point's check-point ``out_dir/point-<key>.nc.checkpoint`` every that many
+        seconds of wall time (and, in the driver's process, before SIGINT, SIGTERM or SIGHUP
+        end it). A check-point present is resumed from whether or not this is given; one that
+        cannot be (another package version, a damaged file) is removed and the point run from
+        the start, which the returned ``note`` says.
 
     Returns
     -------
     dict with ``key``, ``status`` (``"ran"``, ``"exists"`` or, without
     ``wait``, ``"busy"``), ``wall_seconds`` and ``bond_updates_per_second``
-    (NaN unless the point ran here).
+    (NaN unless the point ran here), ``resumed_from_step`` (0 unless a check-point was
+    resumed from) and ``note`` (why a check-point was not used, or empty).
     """
     from ..io import to_dataset
 
     out = Path(out_dir)
     path = out / f"point-{key}.nc"
+    ckpt = checkpoint_path(path)
     nan = float("nan")
+    idle = {"wall_seconds": nan, "bond_updates_per_second": nan, "resumed_from_step": 0, "note": ""}
     with file_lock(_lock_path(out, key), blocking=wait) as held:
         if not held:
-            return {"key": key, "status": "busy", "wall_seconds": nan, "bond_updates_per_second": nan}
+            return {"key": key, "status": "busy", **idle}
         _remove_partials(out, key)
         if _complete(path, key):
-            return {"key": key, "status": "exists", "wall_seconds": nan, "bond_updates_per_second": nan}
+            discard(ckpt)  # left by a process killed between writing the point and removing it
+            return {"key": key, "status": "exists", **idle}
         t0 = time.perf_counter()
-        result = Ensemble(load_scene(raw)).run()
+        scene = load_scene(raw)
+        note = ""
+        try:
+            result = execute(scene, checkpoint=ckpt, checkpoint_every=checkpoint_every)
+        except CheckpointError as exc:
+            note = f"{exc}; removed, the point ran from t = 0"
+            discard(ckpt)
+            result = execute(scene, checkpoint=ckpt, checkpoint_every=checkpoint_every)
         ds = to_dataset(result)
         wall = time.perf_counter() - t0
         ds.attrs["point_key"] = key
         ds.attrs["point_wall_seconds"] = wall
         write_netcdf(ds, path, force=True)
+        discard(ckpt)
     return {
         "key": key,
         "status": "ran",
         "wall_seconds": wall,
         "bond_updates_per_second": result.stats["bond_updates_per_second"],
+        "resumed_from_step": result.stats["resumed_from_step"],
+        "note": note,
     }
 
 
@@ -290,6 +311,7 @@ def run_sweep(
     progress: bool = True,
     retries: int = 2,
     force: bool = False,
+    checkpoint_every: float | None = None,
 ) -> Path:
     """Run every unfinished point of a sweep and write ``out_dir/sweep.nc``.
 
@@ -315,6 +337,11 @@ def run_sweep(
         dask retries per point (a lost worker's point is rerun).
     force : bool
         Replace a ``sweep.nc`` in ``out_dir`` that belongs to a different sweep.
+    checkpoint_every : float, optional
+        Check-point every running point every that many seconds of wall time
+        (``point-<key>.nc.checkpoint`` in ``out_dir``, see :func:`run_point`), so that a
+        killed sweep loses at most that much of each point it was running. A resumed sweep
+        continues every point that has a check-point from it.
 
     Returns
     -------
@@ -350,10 +377,10 @@ def run_sweep(
         bar = tqdm(total=len(pts), initial=len(pts) - len(pending), unit="point", desc=cfg.name)
     try:
         if workers is not None or client is not None:
-            _run_dask(pending, out_dir, workers, client, retries, bar)
+            _run_dask(pending, out_dir, workers, client, retries, bar, checkpoint_every)
         else:
-            busy = _run_serial(pending, out_dir, bar, wait=False)
-            _run_serial(busy, out_dir, bar, wait=True)  # points another process was running
+            busy = _run_serial(pending, out_dir, bar, False, checkpoint_every)
+            _run_serial(busy, out_dir, bar, True, checkpoint_every)  # points another process was running
     except BaseException as exc:
         n = _n_complete(out_dir, pts)
         exc.sweep_note = (
@@ -378,13 +405,29 @@ def _pending(out_dir: Path, pts: list[Point]) -> list[Point]:
     return [p for p in pts if not _complete(out_dir / p.filename, p.key)]
 
 
-def _run_serial(pending: list[Point], out_dir: Path, bar, wait: bool) -> list[Point]:
+def _report(p: Point, info: dict, bar) -> None:
+    """Say when a point resumed from its check-point, or why its check-point was not used."""
+    lines = []
+    if info["resumed_from_step"]:
+        lines.append(f"{p.label}: resumed from its check-point at step {info['resumed_from_step']}")
+    if info["note"]:
+        lines.append(f"{p.label}: {info['note']}")
+    for line in lines:
+        if bar is not None:
+            bar.write(line)
+        else:
+            print(line)
+
+
+def _run_serial(pending: list[Point], out_dir: Path, bar, wait: bool, checkpoint_every=None) -> list[Point]:
     busy = []
     for p in pending:
         try:
-            status = run_point(p.raw, p.key, str(out_dir), wait=wait)["status"]
+            info = run_point(p.raw, p.key, str(out_dir), wait, checkpoint_every)
         except DivergenceError as exc:
             raise type(exc)(f"{p.label}: {exc}") from None
+        status = info["status"]
+        _report(p, info, bar)
         if status == "busy":
             busy.append(p)
         elif bar is not None:
@@ -402,7 +445,7 @@ def _connect(scheduler: str):
         raise SceneError(f"--scheduler: cannot connect to {scheduler} ({reason[:100]})") from None
 
 
-def _run_dask(pending: list[Point], out_dir: Path, workers, client, retries, bar) -> None:
+def _run_dask(pending: list[Point], out_dir: Path, workers, client, retries, bar, checkpoint_every=None) -> None:
     """Run ``pending`` on ``client`` (an existing cluster's, closed at the end) or on a new local cluster."""
     import logging
 
@@ -425,6 +468,7 @@ def _run_dask(pending: list[Point], out_dir: Path, workers, client, retries, bar
                     p.key,
                     str(out_dir.resolve()),
                     wait,
+                    checkpoint_every,
                     key=f"point-{p.key}-{int(wait)}",
                     retries=retries,
                     pure=False,
@@ -435,11 +479,13 @@ def _run_dask(pending: list[Point], out_dir: Path, workers, client, retries, bar
             for fut in as_completed(futures):
                 p = futures[fut]
                 try:
-                    status = fut.result()["status"]
+                    info = fut.result()
                 except DivergenceError as exc:
                     for other in futures:
                         other.cancel()
                     raise type(exc)(f"{p.label}: {exc}") from None
+                status = info["status"]
+                _report(p, info, bar)
                 if status == "busy":
                     busy.append(p)
                 elif bar is not None:

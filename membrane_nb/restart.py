@@ -1,0 +1,298 @@
+"""Runs that outlive their process: resumed from a check-point, or continued to a later time.
+
+:func:`execute` runs a scene the way ``membrane-nb run`` and :func:`membrane_nb.run` do: from a
+check-point when one is present (announced on one line), writing check-points while it runs
+when asked, or continuing a finished run's file to a later ``t_end``. Because the random
+streams are pure functions of (seed, realization, step, cell), a resumed or continued run is,
+bit for bit, the run that was never interrupted.
+
+:func:`check_continuation` holds the rules for ``--continue-from``: the later scene equals the
+earlier one in every model and run key except a later ``run.t_end``, and every observation it
+asks for up to the earlier ``t_end`` is one that the earlier file holds (same spec, those times);
+the earlier file must hold its final state (``observe.final_state: true``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections import defaultdict
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from . import __version__
+from . import observables as obs
+from .checkpoint import DEFAULT_EVERY, CheckpointError, Periodic, stale_partials
+from .engine import Ensemble, RunResult
+from .params import Scene, SceneError
+
+__all__ = [
+    "DEFAULT_EVERY",
+    "CheckpointError",
+    "execute",
+    "resume",
+    "discard",
+    "continue_from_file",
+    "check_continuation",
+    "checkpoint_path",
+]
+
+
+def checkpoint_path(output: str | Path) -> Path:
+    """Where the check-point of the output file ``output`` lives: ``OUTPUT.checkpoint``."""
+    return Path(f"{output}.checkpoint")
+
+
+def discard(path: str | Path) -> None:
+    """Remove the check-point ``path`` and the temporary files a killed write left beside it."""
+    path = Path(path)
+    for tmp in stale_partials(path):
+        tmp.unlink(missing_ok=True)
+    path.unlink(missing_ok=True)
+
+
+def resume(ens: Ensemble, path: str | Path) -> bool:
+    """Load the check-point ``path`` into ``ens`` if it exists; True if it did.
+
+    Temporary files left by a write that was killed are removed first (the check-point itself,
+    renamed into place only when whole, is the previous one).
+
+    Raises
+    ------
+    CheckpointError
+        The file is truncated, foreign, or of another scene, version or state layout.
+    """
+    path = Path(path)
+    for tmp in stale_partials(path):
+        tmp.unlink(missing_ok=True)
+    if not path.exists():
+        return False
+    ens.load_checkpoint(path)
+    return True
+
+
+def _stored_scene(ds, path: Path) -> Scene:
+    from .scene import load_scene
+
+    text = ds.attrs.get("scene_yaml")
+    if not text:
+        raise SceneError(f"--continue-from {path}: not a run file of membrane_nb (no scene_yaml attribute)")
+    raw = yaml.safe_load(text)
+    try:
+        scene = load_scene(raw)
+    except SceneError as exc:
+        raise SceneError(f"--continue-from {path}: its stored scene is not valid here ({exc})") from None
+    return dataclasses.replace(scene, name=str(ds.attrs.get("scene_name", scene.name)))
+
+
+def _differences(a, b, prefix: str) -> list[str]:
+    return [
+        f"{prefix}.{f.name}"
+        for f in dataclasses.fields(a)
+        if getattr(a, f.name) != getattr(b, f.name) and f.name not in ("times", "every")
+    ]
+
+
+def _listed(times) -> str:
+    return ", ".join(f"{t:g}" for t in times)
+
+
+def check_continuation(first: Scene, later: Scene, where: str = "the earlier run") -> int:
+    """Check that ``later`` continues ``first``; return the last step of ``first``.
+
+    ``where`` names the earlier run in the messages (its file).
+
+    Raises
+    ------
+    SceneError
+        One line naming the key that differs, the observation the earlier run does not hold,
+        or the PIV start state that would be needed before the earlier ``t_end``.
+    """
+    if later.run.t_end <= first.run.t_end:
+        raise SceneError(
+            f"run.t_end: must be later than the t_end = {first.run.t_end:g} of {where} to continue it, "
+            f"got {later.run.t_end:g}"
+        )
+    if later.dt_auto or first.dt_auto:
+        if later.run.dt != first.run.dt or later.run.integrator != first.run.integrator:
+            raise SceneError(
+                f"run.dt: auto chose dt = {later.run.dt:g} ({later.run.integrator}) here but {where} ran with "
+                f"dt = {first.run.dt:g} ({first.run.integrator}); give run.dt and run.integrator explicitly"
+            )
+    keys = _differences(first.model, later.model, "model")
+    keys += _differences(dataclasses.replace(first.run, t_end=later.run.t_end), later.run, "run")
+    if keys:
+        k = keys[0]
+        section, name = k.split(".")
+        old = getattr(getattr(first, section), name)
+        new = getattr(getattr(later, section), name)
+        raise SceneError(
+            f"{k}: is {new!r} here but {old!r} in {where}; a continued run may change only run.t_end "
+            "(and add later observations)"
+        )
+    end = first.run.n_steps
+    r2, o1, o2 = later.run, first.observe, later.observe
+    for name, spec in o2.timed().items():
+        early = [t for t in spec.times if r2.step_of(t, f"observe.{name}.times") <= end]
+        if not early:
+            continue
+        old = o1.spec(name)
+        if not isinstance(old, type(spec)):
+            raise SceneError(
+                f"observe.{name}: asks for t = {early[0]:g}, within the run of {where} "
+                f"(t_end = {first.run.t_end:g}), which does not record {name}"
+            )
+        diff = _differences(old, spec, f"observe.{name}")
+        if diff:
+            raise SceneError(
+                f"{diff[0]}: differs from that of {where}, whose observations up to t = {first.run.t_end:g} are copied"
+            )
+        held = {first.run.step_of(t, "times") for t in old.times}
+        missing = [t for t in early if r2.step_of(t, "times") not in held]
+        if missing:
+            raise SceneError(
+                f"observe.{name}.times: t = {missing[0]:g} is within the run of {where} "
+                f"(t_end = {first.run.t_end:g}) but not one of its observation times ({_listed(old.times)})"
+            )
+        if "velocity" in obs.OBSERVABLES[name].needs and (o1.velocity, o1.piv_interval) != (
+            o2.velocity,
+            o2.piv_interval,
+        ):
+            key = "observe.velocity" if o1.velocity != o2.velocity else "observe.piv_interval"
+            raise SceneError(f"{key}: differs from that of {where}, whose {name} observations are copied")
+    if o2.velocity == "piv":
+        tau = r2.step_of(o2.piv_interval, "observe.piv_interval")
+        for name, spec in o2.timed().items():
+            if "velocity" not in obs.OBSERVABLES[name].needs:
+                continue
+            for t in spec.times:
+                s = r2.step_of(t, "times")
+                if s > end and s - tau < end:
+                    raise SceneError(
+                        f"observe.{name}.times: t = {t:g} needs the PIV start state at t = {(s - tau) * r2.dt:g}, "
+                        f"before the t_end = {first.run.t_end:g} of {where}, which keeps only its final state; "
+                        f"observe at t >= {first.run.t_end + o2.piv_interval:g}"
+                    )
+    return end
+
+
+def continue_from_file(ens: Ensemble, path: str | Path) -> None:
+    """Start ``ens`` from the final state of the run file ``path`` and copy its observations.
+
+    The file must hold ``final_displacement`` and ``final_step`` (``observe.final_state: true``)
+    and come from this package version; ``ens.scene`` must pass :func:`check_continuation`
+    against the scene the file stores.
+
+    Raises
+    ------
+    SceneError
+        The file cannot be continued by this scene (the message names the key or the reason).
+    """
+    from .io import open_run
+
+    path = Path(path)
+    try:
+        ds = open_run(path)
+    except (OSError, ValueError, RuntimeError) as exc:
+        raise SceneError(f"--continue-from {path}: cannot be read as a run file ({exc})") from None
+    version = ds.attrs.get("membrane_nb_version")
+    if version != __version__:
+        raise SceneError(
+            f"--continue-from {path}: written by membrane_nb {version}, this is {__version__}; "
+            "a continuation is bit-for-bit only within one version"
+        )
+    if "final_displacement" not in ds or "final_step" not in ds:
+        raise SceneError(
+            f"--continue-from {path}: holds no final state; run it with observe.final_state: true to continue it"
+        )
+    first = _stored_scene(ds, path)
+    end = check_continuation(first, ens.scene, where=str(path))
+    state, observer = ens.state, ens.observer
+    u = ds["final_displacement"].values
+    if u.dtype != state.u.dtype or u.shape != (state.u.shape[0], state.u[0, 0].size, 2):
+        raise SceneError(f"--continue-from {path}: its final state {u.dtype} {u.shape} does not match this run's")
+    if int(ds["final_step"].values) != end:
+        raise SceneError(f"--continue-from {path}: its final state is at step {int(ds['final_step'])}, not {end}")
+    state.u[...] = u.transpose(0, 2, 1).reshape(state.u.shape)
+    state.step = end
+    state.status[...] = -1
+    observer.records = defaultdict(list)
+    observer.times = defaultdict(list)
+    observer.observed = set()
+    run = ens.scene.run
+    for name, spec in ens.scene.observe.timed().items():
+        o = obs.OBSERVABLES[name]
+        td = obs.time_dim(name)
+        for t in spec.times:
+            s = run.step_of(t, "times")
+            if s > end:
+                continue
+            i = int(np.argmin(np.abs(ds[td].values - s * run.dt)))
+            observer.times[name].append(s * run.dt)
+            for var in o.names:
+                a = ds[var]
+                value = a.values if var in o.constant else a.isel({td: i}).values
+                if value.dtype.kind in "iu":  # stored as 32-bit in the file; recorded as int64
+                    value = value.astype(np.int64)
+                if var in o.constant:
+                    observer.records[var] = [value]
+                else:
+                    observer.records[var].append(value)
+    observer.observed = {s for s in observer.at if s <= end}
+
+
+def execute(
+    scene: Scene,
+    *,
+    checkpoint: str | Path | None = None,
+    checkpoint_every: float | None = None,
+    continue_from: str | Path | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    say: Callable[[str], None] | None = None,
+) -> RunResult:
+    """Run ``scene`` to its end: resumed, check-pointed or continued as asked.
+
+    Parameters
+    ----------
+    scene : Scene
+    checkpoint : path, optional
+        The check-point file. If it exists the run resumes from it (``say`` is told); with
+        ``checkpoint_every`` the run writes it every that many seconds of wall time and before
+        SIGINT, SIGTERM or SIGHUP end the run. It is left in place: the caller removes it once
+        the output is safely written (:func:`discard`).
+    checkpoint_every : float, optional
+        Seconds between check-points (> 0); needs ``checkpoint``.
+    continue_from : path, optional
+        A finished run's file to continue (see :func:`continue_from_file`); ignored when a
+        check-point is resumed from (it is later still).
+    progress : callable, optional
+        ``progress(step, end)``, from the resumed step on.
+    say : callable, optional
+        Receives the one-line notice of a resumption.
+
+    Raises
+    ------
+    CheckpointError
+        The check-point present cannot be resumed from; nothing was run.
+    SceneError
+        ``continue_from`` cannot be continued by ``scene``.
+    """
+    if checkpoint_every is not None and checkpoint is None:
+        raise SceneError("checkpoint_every: needs a check-point file (checkpoint=PATH)")
+    if checkpoint_every is not None and not checkpoint_every > 0:
+        raise SceneError(f"--checkpoint-every: must be a number of seconds > 0, got {checkpoint_every:g}")
+    ens = Ensemble(scene)
+    resumed = checkpoint is not None and resume(ens, checkpoint)
+    if resumed:
+        if say is not None:
+            say(
+                f"resuming from t = {ens.time:g} (step {ens.step} of {scene.run.n_steps}) with check-point {checkpoint}"
+            )
+    elif continue_from is not None:
+        continue_from_file(ens, continue_from)
+        if say is not None:
+            say(f"continuing {continue_from} from t = {ens.time:g} to t_end = {scene.run.t_end:g}")
+    periodic = Periodic(checkpoint, checkpoint_every) if checkpoint_every is not None else None
+    return ens.run(progress=progress, checkpoints=periodic)
