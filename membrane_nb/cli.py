@@ -19,6 +19,9 @@ import time
 from pathlib import Path
 
 EXIT_WRITE, EXIT_INPUT, EXIT_DIVERGED = 1, 2, 3
+# --checkpoint-every without a value; membrane_nb.checkpoint.DEFAULT_EVERY (a test checks), not
+# imported here so that the parser loads nothing of the engine
+DEFAULT_CHECKPOINT_SECONDS = 300.0
 
 
 class Terminated(KeyboardInterrupt):
@@ -82,9 +85,11 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--checkpoint-every",
         type=_seconds,
+        nargs="?",
+        const=DEFAULT_CHECKPOINT_SECONDS,
         metavar="SECONDS",
-        help="write OUTPUT.checkpoint every SECONDS of wall time and on SIGTERM, SIGHUP or Ctrl-C; "
-        "the same command resumes from it",
+        help="write OUTPUT.checkpoint every SECONDS of wall time (default "
+        f"{DEFAULT_CHECKPOINT_SECONDS:g}) and on SIGTERM, SIGHUP or Ctrl-C; the same command resumes from it",
     )
     r.add_argument("--fresh", action="store_true", help="discard OUTPUT.checkpoint and start from t = 0")
     r.add_argument(
@@ -109,8 +114,11 @@ def _parser() -> argparse.ArgumentParser:
     w.add_argument(
         "--checkpoint-every",
         type=_seconds,
+        nargs="?",
+        const=DEFAULT_CHECKPOINT_SECONDS,
         metavar="SECONDS",
-        help="check-point every running point into the folder every SECONDS; a rerun continues from them",
+        help=f"check-point every running point into the folder every SECONDS (default {DEFAULT_CHECKPOINT_SECONDS:g}); "
+        "a rerun continues from them",
     )
     return p
 

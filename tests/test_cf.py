@@ -51,6 +51,7 @@ _EVERY_OBSERVABLE = {
     "velocity_correlation": {"rows": [2, 5], "times": [1.0], "max_lag": 3},
     "snapshot": {"times": [1.0]},
     "network": True,
+    "final_state": True,
 }
 # run.dt: auto; kappa_max = 5 lowers the stability bound c0/(4 kappa_max) below 1, so the points differ in dt
 _SWEEP = {
@@ -66,6 +67,7 @@ _SWEEP = {
         "observe.velocity_correlation": {"rows": [1, 4], "times": [2.0], "max_lag": 2},
         "observe.snapshot": {"times": [2.0]},
         "observe.network": True,
+        "observe.final_state": True,
     },
     "grid": {"sigma": [0.2], "kappa": [[0.5, 0.5], [0.5, 5.0]]},
 }

@@ -145,10 +145,21 @@ def _wait_for(path: Path, proc: subprocess.Popen, timeout: float = 120) -> None:
         time.sleep(0.01)
 
 
+@pytest.fixture(scope="module")
+def signalled(tmp_path_factory):
+    """A run of about 2.5 s of kernel work (20000 steps) and its uninterrupted file."""
+    folder = tmp_path_factory.mktemp("signalled")
+    model = {"N": 64, "kappa": [0.25, 0.75], "sigma": 0.02}
+    run = {"t_end": 1000.0, "dt": 0.05, "realizations": 8}
+    sc = scene_file(folder, "s", model, run, every_observable(1000.0))
+    return sc, reference_file(sc, folder / "ref.nc")
+
+
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP, signal.SIGINT])
-def test_a_signal_writes_a_checkpoint_before_the_run_stops_and_the_rerun_resumes_with_a_progress_bar(tmp_path, sig):
-    model = {"N": 32, "kappa": [0.25, 0.75], "sigma": 0.02}
-    sc = scene_file(tmp_path, "s", model, {"t_end": 600.0, "dt": 0.05, "realizations": 8}, every_observable(600.0))
+def test_a_signal_writes_a_checkpoint_before_the_run_stops_and_the_rerun_resumes_with_a_progress_bar(
+    tmp_path, sig, signalled
+):
+    sc, ref = signalled
     out = tmp_path / "out.nc"
     ckpt = restart.checkpoint_path(out)
     cmd = [*CLI, "run", str(sc), "-o", str(out), "--checkpoint-every", "0.5"]
@@ -156,22 +167,30 @@ def test_a_signal_writes_a_checkpoint_before_the_run_stops_and_the_rerun_resumes
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     _wait_for(ckpt, p)
     first = checkpoint_step(ckpt)
-    time.sleep(0.3)
+    time.sleep(0.2)
     p.send_signal(sig)
     _, err = p.communicate(timeout=60)
     assert p.returncode == 128 + sig, err
     kept = checkpoint_step(ckpt)
-    assert kept > first  # written on the signal, not only by the interval
+    assert first < kept < 20000  # written on the signal, not only by the interval
     assert f"check-point {ckpt} kept at t = {kept * 0.05:g}; run the same command again to resume" in err
     assert len(err.strip().splitlines()) == 1 and not out.exists()
     done = subprocess.run([*cmd, "--progress"], capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr
-    assert f"resuming from t = {kept * 0.05:g} (step {kept} of 12000)" in done.stdout
-    assert f"{kept}/12000" in done.stderr  # the progress bar starts at the resumed step
-    assert_files_equal(out, reference_file(sc, tmp_path / "ref.nc"))
+    assert f"resuming from t = {kept * 0.05:g} (step {kept} of 20000)" in done.stdout
+    assert f"{kept}/20000" in done.stderr  # the progress bar starts at the resumed step
+    assert_files_equal(out, ref)
 
 
-def test_ctrl_c_in_python_writes_the_checkpoint_and_run_resumes_and_removes_it(tmp_path, capsys):
+@pytest.fixture
+def ctrl_c_raises():
+    """SIGINT as in an interactive session: a shell's background jobs (CI) start with it ignored."""
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, old)
+
+
+def test_ctrl_c_in_python_writes_the_checkpoint_and_run_resumes_and_removes_it(tmp_path, capsys, ctrl_c_raises):
     sc = load_scene(
         {
             "model": {"N": 12, "sigma": 0.05, "kappa": [0.25, 0.75]},
@@ -197,6 +216,21 @@ def test_ctrl_c_in_python_writes_the_checkpoint_and_run_resumes_and_removes_it(t
     assert ds.attrs["stats_resumed_from_step"] == saved and not ckpt.exists()
     direct = membrane_nb.run(sc, include_timing=True)
     assert_datasets_equal(ds.drop_attrs(), direct.drop_attrs())
+
+
+@pytest.mark.parametrize("stop", [35, 40, 45, 50])
+def test_a_checkpoint_inside_a_piv_interval_keeps_the_start_state_it_waits_on(tmp_path, stop):
+    """PIV at t = 5 with tau = 1 starts at step 40: stop before, at, inside and at the end of it."""
+    obs = {"velocity": "piv", "piv_interval": 1.0, "row_velocity": {"times": [5.0, 10.0]}, "snapshot": {"times": [5.0]}}
+    sc = load_scene({"model": {"N": 8, "sigma": 0.1}, "run": {"t_end": 10.0, "dt": 0.1}, "observe": obs})
+    first = Ensemble(sc)
+    first.run(stop_step=stop)
+    first.save_checkpoint(tmp_path / "c.npz")
+    assert (40 <= stop < 50) == bool(first.observer.piv_saved)
+    resumed = restart.execute(sc, checkpoint=tmp_path / "c.npz")
+    direct = Ensemble(sc).run()
+    for k in direct.data:
+        assert direct.data[k].tobytes() == resumed.data[k].tobytes(), k
 
 
 def test_the_progress_callback_of_a_resumed_run_starts_at_the_resumed_step(tmp_path):
@@ -300,6 +334,16 @@ def test_a_damaged_or_foreign_checkpoint_is_refused_in_one_line_and_fresh_discar
     assert fresh.returncode == 0, fresh.stderr
     assert "resuming" not in fresh.stdout and not ckpt.exists()
     assert_files_equal(out, reference_file(sc, tmp_path / "ref.nc"))
+
+
+def test_checkpoint_every_without_a_value_is_the_default_interval():
+    from membrane_nb import cli
+
+    assert cli.DEFAULT_CHECKPOINT_SECONDS == checkpoint.DEFAULT_EVERY
+    args = cli._parser().parse_args(["run", "demo", "--checkpoint-every"])
+    assert args.checkpoint_every == checkpoint.DEFAULT_EVERY
+    args = cli._parser().parse_args(["sweep", "s.yaml", "--checkpoint-every", "2.5"])
+    assert args.checkpoint_every == 2.5
 
 
 def test_checkpoint_options_are_checked(tmp_path):
@@ -444,16 +488,16 @@ def test_a_foreign_file_named_like_a_checkpoint_is_never_loaded_by_the_api(tmp_p
 # ------------------------------------------------------------------ sweeps
 
 
-def _sweep_file(tmp_path: Path, t_end: float, name: str = "sw.yaml") -> Path:
+def _sweep_file(tmp_path: Path, t_end: float, N: int = 32) -> Path:
     base = scene_file(
         tmp_path,
         "base",
-        {"N": 32, "kappa": [0.25, 0.75], "sigma": 0.02},
+        {"N": N, "kappa": [0.25, 0.75], "sigma": 0.02},
         {"t_end": t_end, "dt": 0.05, "realizations": 8},
         {k: v for k, v in every_observable(t_end).items() if k != "final_state"},
     )
     sweep = {"scene": str(base), "grid": {"xi": [4.0, 8.0]}}
-    p = tmp_path / name
+    p = tmp_path / "sw.yaml"
     p.write_text(yaml.safe_dump(sweep, sort_keys=False))
     return p
 
@@ -466,7 +510,7 @@ def test_a_sweep_killed_while_a_point_runs_continues_that_point_from_its_checkpo
     from membrane_nb.sweep import load_sweep, run_sweep
 
     t_end = 1000.0  # about 3 s of kernel work per point
-    sw = _sweep_file(tmp_path, t_end)
+    sw = _sweep_file(tmp_path, t_end, N=64)
     out = tmp_path / "killed"
     cmd = [*CLI, "sweep", str(sw), "-o", str(out), "--checkpoint-every", "1", "--no-progress"]
     p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -506,13 +550,13 @@ def test_a_sweep_on_dask_workers_continues_from_checkpoints_and_replaces_a_damag
     ens.run(stop_step=150)
     ens.save_checkpoint(restart.checkpoint_path(out / good.filename))
     restart.checkpoint_path(out / bad.filename).write_bytes(b"PK\x03\x04 damaged")
-    path = run_sweep(cfg, out, workers=1, progress=False, checkpoint_every=60)
+    path = run_sweep(cfg, out, workers=1, progress=False, checkpoint_every=0.001)
     printed = capsys.readouterr().out
     assert f"{good.label}: resumed from its check-point at step 150" in printed
     assert f"{bad.label}: " in printed and "not a readable check-point" in printed and "ran from t = 0" in printed
     with xr.open_dataset(out / good.filename) as ds:
         assert ds.attrs["stats_steps"] == 400 - 150
-    with xr.open_dataset(out / bad.filename) as ds:
-        assert ds.attrs["stats_steps"] == 400
+    with xr.open_dataset(out / bad.filename) as ds:  # the worker wrote check-points as it ran
+        assert ds.attrs["stats_steps"] == 400 and ds.attrs["stats_checkpoint_saves"] >= 1
     assert not list(out.glob("*.checkpoint"))
     xr.testing.assert_identical(_without_timing(ref), _without_timing(xr.open_dataset(path).load()))
