@@ -3,11 +3,14 @@
 For each lattice size (N = 128 and 512 by default, R = 64 realizations, float64 and float32)
 it builds the state of a figure-like scene (random stiffness, noise, the order parameter every
 10 t0 and two snapshots recorded so far), times ``checkpoint.save`` (best and median of
-``--repeat`` saves into the output folder) and ``checkpoint.load``, measures the kernel's time
-per step on the same state, and prints the share of wall time that saving at the default
-interval (``checkpoint.DEFAULT_EVERY``) takes. Then it runs one N = 128 scene with and without
-check-points every ``--every`` seconds, side by side, to show that the smaller pieces of work
-a check-pointed run advances in cost nothing measurable.
+``--repeat`` saves into the output folder) and a resumption (building the ensemble, which
+draws the disorder again, and ``checkpoint.load``), measures the kernel's time
+per step on the same state, and prints the share of wall time that one save every 300 s
+(``checkpoint.DEFAULT_EVERY``) would take and the default interval that follows from it (300 s,
+or 100 times the save). Records are the order parameter only, or with two snapshots (every
+cell's position and velocity). Then it runs one N = 128 scene plainly, in the pieces a
+check-pointed run advances in but without saves, and with saves every ``--every`` seconds,
+side by side.
 
     python benchmarks/checkpoint_cost.py [--sizes 128 512] [--repeat 3] [--every 2] [--dir DIR]
 
@@ -40,7 +43,7 @@ def scene(N: int, precision: str, t_end: float = 200.0):
     )
 
 
-def cost(N: int, precision: str, folder: Path, repeat: int) -> dict:
+def cost(N: int, precision: str, folder: Path, repeat: int, snapshots: bool) -> dict:
     sc = scene(N, precision)
     ens = Ensemble(sc)
     clock = Clock()
@@ -49,9 +52,11 @@ def cost(N: int, precision: str, folder: Path, repeat: int) -> dict:
     t0 = time.perf_counter()
     advance(ens.state, steps, clock)
     per_step = (time.perf_counter() - t0) / steps
-    # records as a run has them half way: order parameter up to t = 100, both snapshots
-    ens.observer.observe(ens.state, ["snapshot"])
-    ens.observer.observe(ens.state, ["snapshot"])
+    # records as a run has them half way: the order parameter up to t = 100 and, with
+    # ``snapshots``, two snapshots (positions and velocities of every cell, float64)
+    if snapshots:
+        ens.observer.observe(ens.state, ["snapshot"])
+        ens.observer.observe(ens.state, ["snapshot"])
     for _ in range(10):
         ens.observer.observe(ens.state, ["order_parameter"])
     path = folder / f"N{N}-{precision}.npz"
@@ -75,21 +80,29 @@ def cost(N: int, precision: str, folder: Path, repeat: int) -> dict:
         "load_s": load,
         "step_s": per_step,
         "share": statistics.median(saves) / checkpoint.DEFAULT_EVERY,
+        "interval": max(checkpoint.DEFAULT_EVERY, statistics.median(saves) / checkpoint.MAX_SHARE),
     }
 
 
-def overhead(folder: Path, every: float) -> tuple[float, float, int]:
-    """Wall time of one N = 128 run without and with check-points every ``every`` s."""
+def overhead(folder: Path, every: float) -> dict[str, float]:
+    """Wall time of one N = 128 run: plain, in check-point-sized pieces without saves, with saves."""
     sc = scene(128, "float64", t_end=100.0)
-    execute(scene(128, "float64", t_end=1.0))  # warm
-    t0 = time.perf_counter()
-    execute(sc)
-    plain = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    r = execute(sc, checkpoint=folder / "run.ckpt", checkpoint_every=every)
-    with_ckpt = time.perf_counter() - t0
-    (folder / "run.ckpt").unlink(missing_ok=True)
-    return plain, with_ckpt, int(r.stats["checkpoint_saves"])
+    advance(Ensemble(sc).state, 2)  # compile or load the kernel
+    out = {"plain": [], "pieces": [], "saves": []}
+    ckpt = folder / "run.ckpt"
+    for _ in range(2):  # alternate, so that a drifting clock affects all three alike
+        for kind in out:
+            t0 = time.perf_counter()
+            if kind == "plain":
+                execute(sc)
+            else:
+                r = execute(sc, checkpoint=ckpt, checkpoint_every=1e9 if kind == "pieces" else every)
+                n = int(r.stats["checkpoint_saves"])
+            out[kind].append(time.perf_counter() - t0)
+            ckpt.unlink(missing_ok=True)
+    res = {k: min(v) for k, v in out.items()}
+    res["n_saves"] = n
+    return res
 
 
 def main() -> None:
@@ -105,20 +118,26 @@ def main() -> None:
             f"# check-point cost, R = 64, into {args.dir or Path.cwd()}; "
             f"default interval {checkpoint.DEFAULT_EVERY:g} s"
         )
-        print("| N | precision | file MB (state MB) | save s (best, median) | load s | step s | share of run |")
-        print("|---|---|---|---|---|---|---|")
+        print(
+            "| N | precision | records | file MB (state MB) | save s (best, median) | resume s | s per step "
+            "| save / 300 s | default interval s |"
+        )
+        print("|---|---|---|---|---|---|---|---|---|")
         for N in args.sizes:
             for precision in ("float64", "float32"):
-                c = cost(N, precision, folder, args.repeat)
-                print(
-                    f"| {N} | {precision} | {c['size_MB']:.0f} ({c['state_MB']:.0f}) | "
-                    f"{c['save_best_s']:.3f}, {c['save_median_s']:.3f} | {c['load_s']:.3f} | "
-                    f"{c['step_s']:.4f} | {100 * c['share']:.2f} % |"
-                )
-        plain, with_ckpt, saves = overhead(folder, args.every)
+                for snapshots in (False, True):
+                    c = cost(N, precision, folder, args.repeat, snapshots)
+                    print(
+                        f"| {N} | {precision} | {'order parameter + 2 snapshots' if snapshots else 'order parameter'} "
+                        f"| {c['size_MB']:.0f} ({c['state_MB']:.0f}) | "
+                        f"{c['save_best_s']:.3f}, {c['save_median_s']:.3f} | {c['load_s']:.3f} | "
+                        f"{c['step_s']:.4f} | {100 * c['share']:.2f} % | {c['interval']:.0f} |"
+                    )
+        o = overhead(folder, args.every)
         print(
-            f"# N = 128, R = 64, t_end = 100: {plain:.2f} s without check-points, {with_ckpt:.2f} s with "
-            f"{saves} (every {args.every:g} s): ratio {with_ckpt / plain:.3f}"
+            f"# N = 128, R = 64, t_end = 100 (best of 2): {o['plain']:.2f} s plain, {o['pieces']:.2f} s in "
+            f"check-point-sized pieces without saves (ratio {o['pieces'] / o['plain']:.3f}), {o['saves']:.2f} s "
+            f"with {o['n_saves']} saves every {args.every:g} s (ratio {o['saves'] / o['plain']:.3f})"
         )
 
 

@@ -12,7 +12,7 @@ import xarray as xr
 from .io import to_dataset
 from .params import Scene, SceneError
 from .progress import bar
-from .restart import DEFAULT_EVERY, discard, execute
+from .restart import discard, execute
 from .scene import DEFAULT_SCENE, load_scene, require_observables
 
 
@@ -23,7 +23,7 @@ def run(
     progress: bool = False,
     include_timing: bool = True,
     checkpoint: str | Path | None = None,
-    checkpoint_every: float | None = None,
+    checkpoint_every: float | str | None = None,
     continue_from: str | Path | None = None,
     **params: Any,
 ) -> xr.Dataset:
@@ -47,8 +47,9 @@ def run(
         the run completes (the returned dataset then holds everything). A check-point of
         another scene, package version or state layout raises
         :class:`~membrane_nb.checkpoint.CheckpointError`.
-    checkpoint_every : float, optional
-        Seconds between check-points (default 300 with ``checkpoint``).
+    checkpoint_every : float or "auto", optional
+        Seconds between check-points; with ``checkpoint`` the default ``"auto"`` is 300 s, or
+        longer when one save takes more than 1 % of that.
     continue_from : path, optional
         A run file recorded with ``observe.final_state: true``: the run starts from its final
         state and its observations are copied, so the result equals a run of ``scene`` from
@@ -94,7 +95,7 @@ def run(
     merged.update(params)
     sc = require_observables(load_scene(scene, merged))
     if checkpoint is not None and checkpoint_every is None:
-        checkpoint_every = DEFAULT_EVERY
+        checkpoint_every = "auto"
     with bar(sc.name, enabled=progress) as report:
         result = execute(
             sc,

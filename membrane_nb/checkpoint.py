@@ -5,7 +5,9 @@ start states it is waiting on, atomically; :func:`load` restores them into a sta
 observer of the same scene, so that the run continues with the same random numbers (the noise
 counter is the step) and the same records.
 
-:class:`Periodic` decides when to save during a run: every ``every`` seconds of wall time, and
+:class:`Periodic` decides when to save during a run: every ``every`` seconds of wall time (by
+default every :data:`DEFAULT_EVERY` seconds, or longer when a save takes more than
+:data:`MAX_SHARE` of that), and
 before a SIGINT, SIGTERM or SIGHUP takes effect (the signal is held while the run finishes its
 piece of work, the check-point is written, and then the signal has its usual effect).
 
@@ -32,9 +34,11 @@ from .state import State
 
 # bump when the arrays a check-point holds change meaning
 FORMAT = "membrane_nb-checkpoint-1"
-# seconds of wall time between check-points when none is given (docs/performance.md: a save of
-# N = 512, R = 64 takes about a second, under 1 % of this interval)
+# the default interval: DEFAULT_EVERY seconds of wall time, stretched so that saving takes at most
+# MAX_SHARE of the run (docs/performance.md, "Check-points": a save of N = 512, R = 64 with two
+# snapshots recorded takes 3 to 5 s, which alone would be 1-2 % of 300 s)
 DEFAULT_EVERY = 300.0
+MAX_SHARE = 0.01
 # the signals held until a check-point is written
 SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
 
@@ -147,8 +151,10 @@ class Periodic:
     path : str or Path
         The check-point file (``.npz``), written atomically: a kill during a write leaves the
         previous check-point in place.
-    every : float
-        Seconds of wall time between check-points (> 0).
+    every : float, optional
+        Seconds of wall time between check-points (> 0). Default: :data:`DEFAULT_EVERY`, or
+        the last save's duration divided by :data:`MAX_SHARE` when that is longer, so that
+        saving never takes more than 1 % of the run.
 
     Attributes
     ----------
@@ -158,11 +164,12 @@ class Periodic:
         Wall time spent writing them [s].
     """
 
-    def __init__(self, path: str | Path, every: float = DEFAULT_EVERY) -> None:
-        if not every > 0:
+    def __init__(self, path: str | Path, every: float | None = None) -> None:
+        if every is not None and not every > 0:
             raise ValueError(f"check-point interval must be > 0 seconds, got {every}")
         self.path = Path(path)
-        self.every = float(every)
+        self.fixed = every is not None
+        self.every = float(every) if every is not None else DEFAULT_EVERY
         self.saves = 0
         self.save_seconds = 0.0
         self._last = time.monotonic()
@@ -231,6 +238,9 @@ class Periodic:
         """Write the check-point now."""
         t0 = time.perf_counter()
         save(self.path, state, observer)
-        self.save_seconds += time.perf_counter() - t0
+        took = time.perf_counter() - t0
+        self.save_seconds += took
         self.saves += 1
+        if not self.fixed:
+            self.every = max(DEFAULT_EVERY, took / MAX_SHARE)
         self._last = time.monotonic()

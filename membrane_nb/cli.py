@@ -19,9 +19,6 @@ import time
 from pathlib import Path
 
 EXIT_WRITE, EXIT_INPUT, EXIT_DIVERGED = 1, 2, 3
-# --checkpoint-every without a value; membrane_nb.checkpoint.DEFAULT_EVERY (a test checks), not
-# imported here so that the parser loads nothing of the engine
-DEFAULT_CHECKPOINT_SECONDS = 300.0
 
 
 class Terminated(KeyboardInterrupt):
@@ -86,10 +83,10 @@ def _parser() -> argparse.ArgumentParser:
         "--checkpoint-every",
         type=_seconds,
         nargs="?",
-        const=DEFAULT_CHECKPOINT_SECONDS,
+        const="auto",
         metavar="SECONDS",
-        help="write OUTPUT.checkpoint every SECONDS of wall time (default "
-        f"{DEFAULT_CHECKPOINT_SECONDS:g}) and on SIGTERM, SIGHUP or Ctrl-C; the same command resumes from it",
+        help="write OUTPUT.checkpoint every SECONDS of wall time (without a value: 300, longer if a save "
+        "takes over 1%% of that) and on SIGTERM, SIGHUP or Ctrl-C; the same command resumes from it",
     )
     r.add_argument("--fresh", action="store_true", help="discard OUTPUT.checkpoint and start from t = 0")
     r.add_argument(
@@ -115,22 +112,24 @@ def _parser() -> argparse.ArgumentParser:
         "--checkpoint-every",
         type=_seconds,
         nargs="?",
-        const=DEFAULT_CHECKPOINT_SECONDS,
+        const="auto",
         metavar="SECONDS",
-        help=f"check-point every running point into the folder every SECONDS (default {DEFAULT_CHECKPOINT_SECONDS:g}); "
+        help="check-point every running point into the folder every SECONDS (without a value: as for run); "
         "a rerun continues from them",
     )
     return p
 
 
-def _seconds(text: str) -> float:
-    """``--checkpoint-every``: a number of seconds > 0."""
+def _seconds(text: str) -> float | str:
+    """``--checkpoint-every``: a number of seconds > 0, or ``auto``."""
+    if text == "auto":
+        return text
     try:
         value = float(text)
     except ValueError:
         value = float("nan")
     if not (value > 0 and value < float("inf")):
-        raise argparse.ArgumentTypeError(f"must be a number of seconds > 0, got {text!r}")
+        raise argparse.ArgumentTypeError(f"must be a number of seconds > 0 or auto, got {text!r}")
     return value
 
 

@@ -24,12 +24,11 @@ import yaml
 
 from . import __version__
 from . import observables as obs
-from .checkpoint import DEFAULT_EVERY, CheckpointError, Periodic, stale_partials
+from .checkpoint import CheckpointError, Periodic, stale_partials
 from .engine import Ensemble, RunResult
 from .params import Scene, SceneError
 
 __all__ = [
-    "DEFAULT_EVERY",
     "CheckpointError",
     "execute",
     "resume",
@@ -247,7 +246,7 @@ def execute(
     scene: Scene,
     *,
     checkpoint: str | Path | None = None,
-    checkpoint_every: float | None = None,
+    checkpoint_every: float | str | None = None,
     continue_from: str | Path | None = None,
     progress: Callable[[int, int], None] | None = None,
     say: Callable[[str], None] | None = None,
@@ -262,8 +261,10 @@ def execute(
         ``checkpoint_every`` the run writes it every that many seconds of wall time and before
         SIGINT, SIGTERM or SIGHUP end the run. It is left in place: the caller removes it once
         the output is safely written (:func:`discard`).
-    checkpoint_every : float, optional
-        Seconds between check-points (> 0); needs ``checkpoint``.
+    checkpoint_every : float or "auto", optional
+        Seconds between check-points (> 0), or ``"auto"`` for the default interval
+        (:class:`~membrane_nb.checkpoint.Periodic`: 300 s, longer if a save takes more than 1 %
+        of that); needs ``checkpoint``. None: no check-points are written.
     continue_from : path, optional
         A finished run's file to continue (see :func:`continue_from_file`); ignored when a
         check-point is resumed from (it is later still).
@@ -281,8 +282,13 @@ def execute(
     """
     if checkpoint_every is not None and checkpoint is None:
         raise SceneError("checkpoint_every: needs a check-point file (checkpoint=PATH)")
-    if checkpoint_every is not None and not checkpoint_every > 0:
-        raise SceneError(f"--checkpoint-every: must be a number of seconds > 0, got {checkpoint_every:g}")
+    auto = checkpoint_every == "auto"
+    if (
+        checkpoint_every is not None
+        and not auto
+        and not (isinstance(checkpoint_every, (int, float)) and 0 < checkpoint_every < float("inf"))
+    ):
+        raise SceneError(f"checkpoint_every: must be a number of seconds > 0 or 'auto', got {checkpoint_every!r}")
     ens = Ensemble(scene)
     resumed = checkpoint is not None and resume(ens, checkpoint)
     if resumed:
@@ -294,5 +300,7 @@ def execute(
         continue_from_file(ens, continue_from)
         if say is not None:
             say(f"continuing {continue_from} from t = {ens.time:g} to t_end = {scene.run.t_end:g}")
-    periodic = Periodic(checkpoint, checkpoint_every) if checkpoint_every is not None else None
+    periodic = None
+    if checkpoint_every is not None:
+        periodic = Periodic(checkpoint, None if auto else checkpoint_every)
     return ens.run(progress=progress, checkpoints=periodic)

@@ -336,14 +336,22 @@ def test_a_damaged_or_foreign_checkpoint_is_refused_in_one_line_and_fresh_discar
     assert_files_equal(out, reference_file(sc, tmp_path / "ref.nc"))
 
 
-def test_checkpoint_every_without_a_value_is_the_default_interval():
+def test_checkpoint_every_without_a_value_is_the_default_interval(tmp_path, monkeypatch):
     from membrane_nb import cli
 
-    assert cli.DEFAULT_CHECKPOINT_SECONDS == checkpoint.DEFAULT_EVERY
-    args = cli._parser().parse_args(["run", "demo", "--checkpoint-every"])
-    assert args.checkpoint_every == checkpoint.DEFAULT_EVERY
-    args = cli._parser().parse_args(["sweep", "s.yaml", "--checkpoint-every", "2.5"])
-    assert args.checkpoint_every == 2.5
+    assert cli._parser().parse_args(["run", "demo", "--checkpoint-every"]).checkpoint_every == "auto"
+    assert cli._parser().parse_args(["sweep", "s.yaml", "--checkpoint-every", "2.5"]).checkpoint_every == 2.5
+    # the default interval: 300 s, or 100 times the last save when that is longer
+    auto, fixed = checkpoint.Periodic(tmp_path / "a.npz"), checkpoint.Periodic(tmp_path / "b.npz", 2.0)
+    assert (auto.every, fixed.every) == (checkpoint.DEFAULT_EVERY, 2.0) == (300.0, 2.0)
+    ens = Ensemble(load_scene({"model": {"N": 6}, "run": {"t_end": 1.0}, "observe": {"final_state": True}}))
+    clock = iter([0.0, 0.5, 10.0, 17.0, 20.0, 20.25, 30.0, 30.5])  # perf_counter before and after each save
+    monkeypatch.setattr(checkpoint.time, "perf_counter", lambda: next(clock))
+    for p in (auto, fixed):
+        p.save(ens.state, ens.observer)
+        assert p.every == (300.0 if p is auto else 2.0)  # 0.5 s and 0.25 s: under 1 % of the interval
+        p.save(ens.state, ens.observer)
+    assert auto.every == 700.0 and fixed.every == 2.0  # a 7 s save stretches only the default
 
 
 def test_checkpoint_options_are_checked(tmp_path):
@@ -354,7 +362,7 @@ def test_checkpoint_options_are_checked(tmp_path):
             capture_output=True,
             text=True,
         )
-        assert bad.returncode == 2 and "--checkpoint-every: must be a number of seconds > 0" in bad.stderr
+        assert bad.returncode == 2 and "--checkpoint-every: must be a number of seconds > 0 or auto" in bad.stderr
     with pytest.raises(SceneError, match="checkpoint_every: needs a check-point file"):
         membrane_nb.run(sc, checkpoint_every=5)
 
