@@ -97,15 +97,16 @@ def run(
     if checkpoint is not None and checkpoint_every is None:
         checkpoint_every = "auto"
     with bar(sc.name, enabled=progress) as report:
-        result = execute(
+        ds = execute(
             sc,
             checkpoint=checkpoint,
             checkpoint_every=checkpoint_every,
             continue_from=continue_from,
             progress=report,
             say=lambda line: print(line, file=sys.stderr),
+            # inside the run's signal handling: Ctrl-C while the dataset is built keeps a check-point
+            finish=lambda result: to_dataset(result, include_timing=include_timing),
         )
-    ds = to_dataset(result, include_timing=include_timing)
     if checkpoint is not None:
         discard(checkpoint)
     return ds

@@ -20,6 +20,7 @@ or another layout. It never loads part of one.
 from __future__ import annotations
 
 import signal
+import sys
 import threading
 import time
 from collections import defaultdict
@@ -41,6 +42,10 @@ DEFAULT_EVERY = 300.0
 MAX_SHARE = 0.01
 # the signals held until a check-point is written
 SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
+
+
+# the arrays every check-point has (records, times and PIV start states depend on the scene)
+_REQUIRED = ("format", "version", "u", "step", "status", "scene_text", "scene_name", "observed")
 
 
 class CheckpointError(ValueError):
@@ -72,16 +77,35 @@ def save(path: str | Path, state: State, observer: Observer) -> None:
 def _read(path: Path) -> dict[str, np.ndarray]:
     """Every array of a check-point file, read whole (so that nothing is applied from half a file)."""
     import zipfile
+    import zlib
 
     with open(path, "rb") as fh:  # our own handle: np.load leaks its file on a truncated archive
+        if fh.read(4) != b"PK\x03\x04":
+            raise CheckpointError(f"{path}: not a readable check-point (not an .npz archive)")
+        fh.seek(0)
         try:
             z = np.load(fh, allow_pickle=False)
-            if not isinstance(z, np.lib.npyio.NpzFile):
-                raise ValueError("a single array, not an archive")
             with z:
                 return {k: z[k] for k in z.files}
-        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
-            raise CheckpointError(f"{path}: not a readable check-point ({type(exc).__name__}: {exc})") from None
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+            why = str(exc).splitlines()[0] if str(exc) else ""
+            raise CheckpointError(f"{path}: not a readable check-point ({type(exc).__name__}: {why})") from None
+
+
+def _same_scene(text: str, scene) -> bool:
+    """True when the YAML ``text`` is ``scene``, also when written differently (``20`` or ``20.0``)."""
+    if text == scene.text:
+        return True
+    import yaml
+
+    from .params import SceneError
+    from .scene import load_scene
+
+    try:
+        other = load_scene(yaml.safe_load(text))
+    except (SceneError, yaml.YAMLError, TypeError, ValueError):
+        return False
+    return (other.model, other.run, other.observe) == (scene.model, scene.run, scene.observe)
 
 
 def _require(ok: bool, path: Path, why: str) -> None:
@@ -103,8 +127,10 @@ def load(path: str | Path, state: State, observer: Observer) -> None:
     path = Path(path)
     z = _read(path)
     _require("format" in z and str(z["format"]) == FORMAT, path, f"not a check-point of format {FORMAT}")
+    missing = [k for k in _REQUIRED if k not in z]
+    _require(not missing, path, f"incomplete check-point (no {', '.join(missing)})")
     _require(str(z["version"]) == __version__, path, f"written by membrane_nb {z['version']}, this is {__version__}")
-    _require(str(z["scene_text"]) == state.scene.text, path, "check-point belongs to a different scene")
+    _require(_same_scene(str(z["scene_text"]), state.scene), path, "check-point belongs to a different scene")
     _require(
         z["u"].dtype == state.u.dtype and z["u"].shape == state.u.shape,
         path,
@@ -139,12 +165,20 @@ def stale_partials(path: str | Path) -> list[Path]:
 class Periodic:
     """Write a run's check-point every ``every`` seconds of wall time and before a signal acts.
 
-    Use it as a context manager around the run and call :meth:`poll` wherever the state and
-    the observer are consistent (between two pieces of kernel work, after an observation). In
-    the main thread, SIGINT, SIGTERM and SIGHUP are recorded instead of acting while the block
-    runs (a signal that is ignored stays ignored); the next :meth:`poll` writes the check-point
-    and then puts the previous handlers back and raises the signal again, so that it has its
-    usual effect (an interruption, or the end of the process), one piece of work later.
+    Use it as a context manager around the run and whatever writes its output, and call
+    :meth:`poll` wherever the state and the observer are consistent (between two pieces of
+    kernel work, after an observation). In the main thread, SIGINT, SIGTERM and SIGHUP are
+    recorded instead of acting while the block runs (a signal that is ignored stays ignored).
+    The next :meth:`poll` writes the check-point, puts the previous handlers back and raises the
+    signal again, so that it has its usual effect (an interruption, or the end of the process)
+    one piece of work later. A signal that arrives after the last :meth:`poll` (while the output
+    is built and written) is delivered when the block ends: after a check-point of the final
+    state, unless :meth:`finished` said that the output is complete. Entering it again inside
+    the block is allowed and does nothing.
+
+    A save that fails (a full disk) between signals is reported on standard error and the run
+    goes on with the previous check-point in place; one forced by a signal that fails is said
+    in the interruption's note.
 
     Parameters
     ----------
@@ -175,11 +209,32 @@ class Periodic:
         self._last = time.monotonic()
         self._seen: list[int] = []
         self._old: dict[int, object] = {}
+        self._depth = 0
+        self._bound: tuple[State, Observer] | None = None
+        self._done: str | None = None
+        self._warned = False
 
     def __enter__(self) -> Periodic:
-        self._last = time.monotonic()
-        self._install()
+        self._depth += 1
+        if self._depth == 1:
+            self._last = time.monotonic()
+            self._install()
         return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self._depth -= 1
+        if self._depth:
+            return
+        self._restore()
+        if not self._seen:
+            return
+        if exc_type is not None:  # the block is ending with its own error: that is what the caller sees
+            self._seen.clear()
+            return
+        note = self._done
+        if note is None and self._bound is not None:
+            note = self._save_for_signal(*self._bound)
+        self._deliver(note)
 
     def _install(self) -> None:
         if threading.current_thread() is not threading.main_thread():
@@ -195,10 +250,6 @@ class Periodic:
             self._restore()
             raise
 
-    def __exit__(self, *exc) -> None:
-        self._restore()
-        self._deliver()
-
     def _record(self, signum, frame) -> None:
         self._seen.append(signum)
 
@@ -207,32 +258,57 @@ class Periodic:
             s, handler = self._old.popitem()
             signal.signal(s, handler)
 
-    def _deliver(self) -> None:
+    def _deliver(self, note: str | None) -> None:
+        """Raise the recorded signals with the previous handlers in place; ``note`` goes on the interruption."""
+        self._restore()
         seen = list(dict.fromkeys(self._seen))
         self._seen.clear()
-        for s in seen:
-            signal.raise_signal(s)
+        try:
+            for s in seen:
+                signal.raise_signal(s)
+        except BaseException as exc:
+            if note:
+                exc.kept_note = note
+            raise
 
     @property
     def interrupted(self) -> bool:
         """A signal arrived and waits for the next :meth:`poll`."""
         return bool(self._seen)
 
+    def finished(self, note: str) -> None:
+        """The output is complete: a signal still waiting needs no check-point; ``note`` says so."""
+        self._done = note
+
     def poll(self, state: State, observer: Observer) -> None:
         """Save if the interval has passed or a signal waits; then let a waiting signal act."""
-        if not (self._seen or time.monotonic() - self._last >= self.every):
-            return
-        self.save(state, observer)
+        self._bound = (state, observer)
         if self._seen:
-            self._restore()
-            try:
-                self._deliver()
-            except BaseException as exc:  # the signal's interruption: say what it kept
-                exc.kept_note = (
-                    f"check-point {self.path} kept at t = {state.time:g}; run the same command again to resume"
+            self._deliver(self._save_for_signal(state, observer))
+            if self._depth:
+                self._install()  # a handler that did not stop the run: go on holding signals
+            return
+        if time.monotonic() - self._last < self.every:
+            return
+        try:
+            self.save(state, observer)
+        except OSError as exc:
+            self._last = time.monotonic()  # try again after another interval
+            if not self._warned:
+                self._warned = True
+                print(
+                    f"membrane-nb: warning: check-point {self.path} could not be written "
+                    f"({exc.strerror or exc}); the previous one is kept and the run goes on",
+                    file=sys.stderr,
                 )
-                raise
-            self._install()  # a handler that did not stop the run: go on holding signals
+
+    def _save_for_signal(self, state: State, observer: Observer) -> str:
+        try:
+            self.save(state, observer)
+        except OSError as exc:
+            kept = f"; the previous one at {self.path} is kept" if self.path.exists() else ""
+            return f"check-point could not be written ({exc.strerror or exc}){kept}"
+        return f"check-point {self.path} kept at t = {state.time:g}"
 
     def save(self, state: State, observer: Observer) -> None:
         """Write the check-point now."""

@@ -148,28 +148,36 @@ def _run(args) -> int:
     scene = load_scene(args.scene, overrides)
     out = args.output if args.output is not None else f"{scene.name}.nc"
     inputs = [p for p in (source, args.continue_from) if p]
+    ckpt = checkpoint_path(out)
+    if ckpt.exists() and Path(out).is_file() and not args.force and _holds_scene(out, scene):
+        discard(ckpt)  # left by a run of this scene killed after its output was complete
     check_output_file(out, force=args.force, inputs=inputs, what="-o")
     if args.continue_from is not None and not Path(args.continue_from).is_file():
         raise FileNotFoundError(f"--continue-from {args.continue_from}: no such file")
     require_observables(scene)
-    ckpt = checkpoint_path(out)
     if args.fresh:
         discard(ckpt)
+
+    def write(result):  # with check-points, inside the run's signal handling (restart.execute)
+        ds = to_dataset(result)
+        path = write_netcdf(ds, out, force=args.force)
+        discard(ckpt)
+        return ds, path
+
     with bar(scene.name, enabled=args.progress) as report:
         try:
-            result = execute(
+            ds, path = execute(
                 scene,
                 checkpoint=ckpt,
                 checkpoint_every=args.checkpoint_every,
                 continue_from=args.continue_from,
                 progress=report,
                 say=print,
+                finish=write,
+                finished_note=f"{out} had been written completely before",
             )
         except CheckpointError as exc:
             raise SceneError(f"{exc}; pass --fresh to discard it and start from t = 0") from None
-    ds = to_dataset(result)
-    path = write_netcdf(ds, out, force=args.force)
-    discard(ckpt)
     try:
         for line in summary_lines(ds):
             print(line)
@@ -178,6 +186,17 @@ def _run(args) -> int:
         raise
     print(f"wrote {path}")
     return 0
+
+
+def _holds_scene(path, scene) -> bool:
+    """True when the run file ``path`` was written by a run of ``scene``."""
+    import xarray as xr
+
+    try:
+        with xr.open_dataset(path, engine="netcdf4") as ds:
+            return ds.attrs.get("scene_yaml") == scene.text
+    except (OSError, ValueError, RuntimeError):
+        return False
 
 
 def _sweep(args) -> int:
@@ -250,7 +269,10 @@ def _error(message: str) -> None:
 
 def _kept(exc: BaseException) -> str:
     """What an interrupted or failed command kept: a sweep's points, or an output already in place."""
-    notes = [n for n in (getattr(exc, "sweep_note", None), getattr(exc, "kept_note", None)) if n]
+    sweep_note, kept_note = getattr(exc, "sweep_note", None), getattr(exc, "kept_note", None)
+    if kept_note and kept_note.startswith("check-point") and not sweep_note:
+        kept_note += "; run the same command again to resume"
+    notes = [n for n in (sweep_note, kept_note) if n]
     if notes:
         return "; " + "; ".join(notes)
     written = getattr(exc, "written", None)

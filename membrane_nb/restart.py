@@ -15,9 +15,11 @@ the earlier file must hold its final state (``observe.final_state: true``).
 from __future__ import annotations
 
 import dataclasses
+import numbers
 from collections import defaultdict
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import yaml
@@ -26,6 +28,7 @@ from . import __version__
 from . import observables as obs
 from .checkpoint import CheckpointError, Periodic, stale_partials
 from .engine import Ensemble, RunResult
+from .files import check_output_file
 from .params import Scene, SceneError
 
 __all__ = [
@@ -155,10 +158,9 @@ def check_continuation(first: Scene, later: Scene, where: str = "the earlier run
                 f"observe.{name}.times: t = {missing[0]:g} is within the run of {where} "
                 f"(t_end = {first.run.t_end:g}) but not one of its observation times ({_listed(old.times)})"
             )
-        if "velocity" in obs.OBSERVABLES[name].needs and (o1.velocity, o1.piv_interval) != (
-            o2.velocity,
-            o2.piv_interval,
-        ):
+        piv1 = (o1.velocity, o1.piv_interval if o1.velocity == "piv" else None)
+        piv2 = (o2.velocity, o2.piv_interval if o2.velocity == "piv" else None)
+        if "velocity" in obs.OBSERVABLES[name].needs and piv1 != piv2:
             key = "observe.velocity" if o1.velocity != o2.velocity else "observe.piv_interval"
             raise SceneError(f"{key}: differs from that of {where}, whose {name} observations are copied")
     if o2.velocity == "piv":
@@ -221,13 +223,12 @@ def continue_from_file(ens: Ensemble, path: str | Path) -> None:
     observer.times = defaultdict(list)
     observer.observed = set()
     run = ens.scene.run
-    for name, spec in ens.scene.observe.timed().items():
-        o = obs.OBSERVABLES[name]
-        td = obs.time_dim(name)
-        for t in spec.times:
-            s = run.step_of(t, "times")
-            if s > end:
-                continue
+    # in step order, and at each step in the observer's order: the records (and so the dataset's
+    # variables) come in the order in which a direct run makes them
+    for s in sorted(k for k in observer.at if k <= end):
+        for name in observer.at[s]:
+            o = obs.OBSERVABLES[name]
+            td = obs.time_dim(name)
             i = int(np.argmin(np.abs(ds[td].values - s * run.dt)))
             observer.times[name].append(s * run.dt)
             for var in o.names:
@@ -250,7 +251,9 @@ def execute(
     continue_from: str | Path | None = None,
     progress: Callable[[int, int], None] | None = None,
     say: Callable[[str], None] | None = None,
-) -> RunResult:
+    finish: Callable[[RunResult], Any] | None = None,
+    finished_note: str | None = None,
+) -> Any:
     """Run ``scene`` to its end: resumed, check-pointed or continued as asked.
 
     Parameters
@@ -272,6 +275,17 @@ def execute(
         ``progress(step, end)``, from the resumed step on.
     say : callable, optional
         Receives the one-line notice of a resumption.
+    finish : callable, optional
+        ``finish(result)`` builds and writes the output; with check-points it runs while signals
+        are still held, so that one arriving after the last step waits for it (and, when
+        ``finished_note`` is not given, for a check-point of the final state). Its return value
+        is returned.
+    finished_note : str, optional
+        What an interruption that waited for ``finish`` says (e.g. that the output is whole).
+
+    Returns
+    -------
+    RunResult, or what ``finish`` returned.
 
     Raises
     ------
@@ -282,13 +296,14 @@ def execute(
     """
     if checkpoint_every is not None and checkpoint is None:
         raise SceneError("checkpoint_every: needs a check-point file (checkpoint=PATH)")
-    auto = checkpoint_every == "auto"
-    if (
-        checkpoint_every is not None
-        and not auto
-        and not (isinstance(checkpoint_every, (int, float)) and 0 < checkpoint_every < float("inf"))
-    ):
-        raise SceneError(f"checkpoint_every: must be a number of seconds > 0 or 'auto', got {checkpoint_every!r}")
+    auto = isinstance(checkpoint_every, str) and checkpoint_every == "auto"
+    if checkpoint_every is not None and not auto:
+        ok = isinstance(checkpoint_every, numbers.Real) and not isinstance(checkpoint_every, (bool, np.bool_))
+        if not (ok and 0 < checkpoint_every < float("inf")):
+            raise SceneError(f"checkpoint_every: must be a number of seconds > 0 or 'auto', got {checkpoint_every!r}")
+        checkpoint_every = float(checkpoint_every)
+    if checkpoint_every is not None:
+        check_output_file(checkpoint, force=True, what="checkpoint", example="run.ckpt")
     ens = Ensemble(scene)
     resumed = checkpoint is not None and resume(ens, checkpoint)
     if resumed:
@@ -300,7 +315,13 @@ def execute(
         continue_from_file(ens, continue_from)
         if say is not None:
             say(f"continuing {continue_from} from t = {ens.time:g} to t_end = {scene.run.t_end:g}")
-    periodic = None
-    if checkpoint_every is not None:
-        periodic = Periodic(checkpoint, None if auto else checkpoint_every)
-    return ens.run(progress=progress, checkpoints=periodic)
+    if checkpoint_every is None:
+        result = ens.run(progress=progress)
+        return finish(result) if finish is not None else result
+    periodic = Periodic(checkpoint, None if auto else checkpoint_every)
+    with periodic:  # signals are held until the output is written, not only while stepping
+        result = ens.run(progress=progress, checkpoints=periodic)
+        value = finish(result) if finish is not None else result
+        if finished_note is not None:
+            periodic.finished(finished_note)
+    return value

@@ -294,7 +294,9 @@ def test_a_kill_during_a_checkpoint_write_leaves_the_previous_checkpoint_in_use(
     assert_files_equal(out, reference_file(sc, tmp_path / "ref.nc"))
 
 
-@pytest.mark.parametrize("damage", ["truncated", "foreign", "other-scene", "other-version", "other-precision"])
+@pytest.mark.parametrize(
+    "damage", ["truncated", "text", "incomplete", "foreign", "other-scene", "other-version", "other-precision"]
+)
 def test_a_damaged_or_foreign_checkpoint_is_refused_in_one_line_and_fresh_discards_it(tmp_path, damage):
     sc = _short_scene(tmp_path)
     out = tmp_path / "out.nc"
@@ -302,6 +304,10 @@ def test_a_damaged_or_foreign_checkpoint_is_refused_in_one_line_and_fresh_discar
     _partial_checkpoint(sc, 60, ckpt)
     if damage == "truncated":
         ckpt.write_bytes(ckpt.read_bytes()[:1000])
+    elif damage == "text":
+        ckpt.write_text("model: {N: 8}\n")
+    elif damage == "incomplete":
+        _savez(ckpt, format=np.array(checkpoint.FORMAT))
     elif damage == "foreign":
         _savez(ckpt, u=np.zeros(3))
     elif damage == "other-scene":
@@ -324,6 +330,8 @@ def test_a_damaged_or_foreign_checkpoint_is_refused_in_one_line_and_fresh_discar
     assert len(bad.stderr.strip().splitlines()) == 1 and "Traceback" not in bad.stderr
     why = {
         "truncated": "not a readable check-point",
+        "text": "not a readable check-point (not an .npz archive)",
+        "incomplete": "incomplete check-point (no version, u, step, status, scene_text, scene_name, observed)",
         "foreign": "not a check-point of format",
         "other-scene": "belongs to a different scene",
         "other-version": "written by membrane_nb 0.0.1",
@@ -352,6 +360,15 @@ def test_checkpoint_every_without_a_value_is_the_default_interval(tmp_path, monk
         assert p.every == (300.0 if p is auto else 2.0)  # 0.5 s and 0.25 s: under 1 % of the interval
         p.save(ens.state, ens.observer)
     assert auto.every == 700.0 and fixed.every == 2.0  # a 7 s save stretches only the default
+
+
+def test_a_scene_written_differently_but_equal_resumes(tmp_path):
+    sc = _short_scene(tmp_path)
+    _partial_checkpoint(sc, 60, tmp_path / "c.npz")
+    same = load_scene(sc, {"run.t_end": 20, "model.N": 10.0})  # 20 for 20.0: other YAML, the same scene
+    assert same.text != load_scene(sc).text
+    ens = Ensemble(same)
+    assert restart.resume(ens, tmp_path / "c.npz") and ens.step == 60
 
 
 def test_checkpoint_options_are_checked(tmp_path):
@@ -400,6 +417,9 @@ def test_continue_from_equals_the_direct_run_bit_for_bit(tmp_path, drive, integr
     direct = membrane_nb.run(full, include_timing=False)
     assert_datasets_equal(continued, direct)
     xr.testing.assert_identical(continued, direct)
+    a = write_netcdf(continued, tmp_path / "continued.nc")
+    b = write_netcdf(direct, tmp_path / "direct.nc")
+    assert a.read_bytes() == b.read_bytes()  # the same file, byte for byte (variables in the same order)
     # the copied observations are the first run's, the later ones new
     with xr.open_dataset(part) as ds:
         assert ds.t_row_velocity.values.tolist() == [3.0, 10.5, 18.0]
@@ -568,3 +588,93 @@ def test_a_sweep_on_dask_workers_continues_from_checkpoints_and_replaces_a_damag
         assert ds.attrs["stats_steps"] == 400 and ds.attrs["stats_checkpoint_saves"] >= 1
     assert not list(out.glob("*.checkpoint"))
     xr.testing.assert_identical(_without_timing(ref), _without_timing(xr.open_dataset(path).load()))
+
+
+# ------------------------------------------------------------------ signals after the last step, failed saves
+
+
+def test_a_signal_while_the_output_is_written_waits_for_it(tmp_path, monkeypatch):
+    from membrane_nb import cli, io
+
+    sc = _short_scene(tmp_path)
+    out = tmp_path / "out.nc"
+    real = io.to_dataset
+
+    def terminated_meanwhile(*args, **kw):
+        signal.raise_signal(signal.SIGTERM)  # arrives after the last step, before the file exists
+        return real(*args, **kw)
+
+    monkeypatch.setattr(io, "to_dataset", terminated_meanwhile)
+    status = cli.main(["run", str(sc), "-o", str(out), "--checkpoint-every", "100"])
+    assert status == 128 + signal.SIGTERM
+    assert not restart.checkpoint_path(out).exists()  # the output is whole: nothing to resume
+    monkeypatch.undo()
+    assert_files_equal(out, reference_file(sc, tmp_path / "ref.nc"))
+
+
+def test_ctrl_c_while_the_dataset_is_built_in_python_keeps_a_checkpoint_of_the_end(
+    tmp_path, monkeypatch, capsys, ctrl_c_raises
+):
+    from membrane_nb import api
+
+    sc = load_scene(_short_scene(tmp_path))
+    real = api.to_dataset
+
+    def interrupted_meanwhile(*args, **kw):
+        signal.raise_signal(signal.SIGINT)
+        return real(*args, **kw)
+
+    monkeypatch.setattr(api, "to_dataset", interrupted_meanwhile)
+    ckpt = tmp_path / "c.npz"
+    with pytest.raises(KeyboardInterrupt) as exc:
+        membrane_nb.run(sc, checkpoint=ckpt, include_timing=False)
+    assert checkpoint_step(ckpt) == 200 and "kept at t = 20" in exc.value.kept_note
+    monkeypatch.undo()
+    ds = membrane_nb.run(sc, checkpoint=ckpt, include_timing=False)
+    assert "resuming from t = 20 (step 200 of 200)" in capsys.readouterr().err and not ckpt.exists()
+    assert_datasets_equal(ds, membrane_nb.run(sc, include_timing=False))
+
+
+def test_a_failed_save_is_reported_once_and_the_run_goes_on(tmp_path, monkeypatch, capsys):
+    import errno
+
+    sc = load_scene(_short_scene(tmp_path))
+    calls = []
+    real = checkpoint.save
+
+    def full_disk_after_two(*args):
+        calls.append(1)
+        if len(calls) > 2:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        real(*args)
+
+    monkeypatch.setattr(checkpoint, "save", full_disk_after_two)
+    result = restart.execute(sc, checkpoint=tmp_path / "c.npz", checkpoint_every=1e-9)
+    err = capsys.readouterr().err
+    assert len(calls) > 3 and err.count("\n") == 1
+    assert f"check-point {tmp_path / 'c.npz'} could not be written (No space left on device)" in err
+    assert "the previous one is kept and the run goes on" in err
+    assert checkpoint_step(tmp_path / "c.npz") > 0  # the second save
+    direct = Ensemble(sc).run()
+    for k in direct.data:
+        assert direct.data[k].tobytes() == result.data[k].tobytes(), k
+
+
+def test_a_checkpoint_folder_that_does_not_exist_is_refused_before_the_run(tmp_path):
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        membrane_nb.run(_short_scene(tmp_path), checkpoint=tmp_path / "nodir" / "c.npz")
+    for bad in (True, -1.0, float("nan"), "soon"):
+        with pytest.raises(SceneError, match="checkpoint_every: must be a number of seconds > 0 or 'auto'"):
+            membrane_nb.run(_short_scene(tmp_path), checkpoint=tmp_path / "c.npz", checkpoint_every=bad)
+    ds = membrane_nb.run(_short_scene(tmp_path), checkpoint=tmp_path / "c.npz", checkpoint_every=np.int64(5))
+    assert ds.sizes["realization"] == 2
+
+
+def test_a_checkpoint_left_beside_a_complete_output_is_removed(tmp_path):
+    sc = _short_scene(tmp_path)
+    out = tmp_path / "out.nc"
+    reference_file(sc, out)  # as if killed between writing the output and removing the check-point
+    _partial_checkpoint(sc, 60, restart.checkpoint_path(out))
+    again = subprocess.run([*CLI, "run", str(sc), "-o", str(out)], capture_output=True, text=True)
+    assert again.returncode == 2 and "exists; pass --force" in again.stderr
+    assert not restart.checkpoint_path(out).exists()

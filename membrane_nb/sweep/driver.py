@@ -114,19 +114,23 @@ def run_point(raw: dict, key: str, out_dir: str, wait: bool = False, checkpoint_
             return {"key": key, "status": "exists", **idle}
         t0 = time.perf_counter()
         scene = load_scene(raw)
+
+        def write(result):  # with check-points, inside the run's signal handling
+            ds = to_dataset(result)
+            ds.attrs["point_key"] = key
+            ds.attrs["point_wall_seconds"] = time.perf_counter() - t0
+            write_netcdf(ds, path, force=True)
+            discard(ckpt)
+            return result, ds.attrs["point_wall_seconds"]
+
+        run = {"checkpoint": ckpt, "checkpoint_every": checkpoint_every, "finish": write, "finished_note": ""}
         note = ""
         try:
-            result = execute(scene, checkpoint=ckpt, checkpoint_every=checkpoint_every)
+            result, wall = execute(scene, **run)
         except CheckpointError as exc:
             note = f"{exc}; removed, the point ran from t = 0"
             discard(ckpt)
-            result = execute(scene, checkpoint=ckpt, checkpoint_every=checkpoint_every)
-        ds = to_dataset(result)
-        wall = time.perf_counter() - t0
-        ds.attrs["point_key"] = key
-        ds.attrs["point_wall_seconds"] = wall
-        write_netcdf(ds, path, force=True)
-        discard(ckpt)
+            result, wall = execute(scene, **run)
     return {
         "key": key,
         "status": "ran",
