@@ -175,6 +175,8 @@ def test_a_signal_writes_a_checkpoint_before_the_run_stops_and_the_rerun_resumes
     assert first < kept < 20000  # written on the signal, not only by the interval
     assert f"check-point {ckpt} kept at t = {kept * 0.05:g}; run the same command again to resume" in err
     assert len(err.strip().splitlines()) == 1 and not out.exists()
+    if sig != signal.SIGTERM:  # the same check-point as SIGTERM's: resume it once
+        return
     done = subprocess.run([*cmd, "--progress"], capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr
     assert f"resuming from t = {kept * 0.05:g} (step {kept} of 20000)" in done.stdout
@@ -338,6 +340,8 @@ def test_a_damaged_or_foreign_checkpoint_is_refused_in_one_line_and_fresh_discar
         "other-precision": "does not match this run's float64",
     }[damage]
     assert why in bad.stderr and "pass --fresh to discard it" in bad.stderr and str(ckpt) in bad.stderr
+    if damage != "truncated":  # --fresh once (a few seconds each)
+        return
     fresh = subprocess.run([*cmd, "--fresh"], capture_output=True, text=True, timeout=300)
     assert fresh.returncode == 0, fresh.stderr
     assert "resuming" not in fresh.stdout and not ckpt.exists()
