@@ -22,7 +22,7 @@ test: $(STAMP)
 	$(VENV)/bin/ruff check membrane_nb tests benchmarks docs/examples
 	$(PY) -m pytest -q -m "not validate"
 
-# everything, with the paper-scale checks marked validate (about 1 minute more)
+# everything, with the tests marked validate: paper-scale checks, two more kill variants (about 2 minutes more)
 test-all: $(STAMP)
 	$(PY) -m pytest -q -m "validate or not validate"
 

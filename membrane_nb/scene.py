@@ -24,6 +24,7 @@ import yaml
 
 from .params import (
     MAX_MAGNITUDE,
+    MAX_TIMES,
     ModelParams,
     ObserveParams,
     RunParams,
@@ -113,7 +114,10 @@ def _convert(key: str, v: Any, kind: str) -> Any:
         k = _number(key, v, "float")
         return (k, k)
     if kind == "times":
-        return tuple(_number(key, t, "float") for t in _list(key, v))
+        items = _list(key, v)
+        if len(items) > MAX_TIMES:  # before converting (and, later, dumping) a million numbers
+            raise SceneError(f"{key}: lists {len(items)} times; at most {MAX_TIMES} are allowed")
+        return tuple(_number(key, t, "float") for t in items)
     if kind == "ints":
         return tuple(_number(key, t, "int") for t in _list(key, v))
     if kind == "pair":

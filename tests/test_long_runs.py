@@ -98,7 +98,15 @@ def _identity(path: Path):
     return (path.stat().st_ino, path.stat().st_mtime_ns) if path.exists() else None
 
 
-@pytest.mark.parametrize("variant", list(KILLED))
+# make test kills the two variants that cover both precisions and both integrators; the other
+# two, about 35 s each, run with the validate tests (make test-all), so that CI stays well inside
+# its time
+_IN_MAKE_TEST = ("float64-euler", "float32-heun")
+
+
+@pytest.mark.parametrize(
+    "variant", [v if v in _IN_MAKE_TEST else pytest.param(v, marks=pytest.mark.validate) for v in KILLED]
+)
 def test_sigkill_at_five_random_moments_then_the_same_command_equals_an_uninterrupted_run(tmp_path, variant):
     precision, integrator, t_end = KILLED[variant]
     model = {"N": 32, "kappa": [0.25, 0.75], "epsilon": 0.2, "sigma": 0.02, "drive": "pm", "xi": 8.0}
