@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .files import atomic_write
+from .files import SIGNALS, atomic_write
 from .observer import Observer
 from .state import State
 
@@ -40,8 +40,6 @@ FORMAT = "membrane_nb-checkpoint-1"
 # snapshots recorded takes 3 to 5 s, which alone would be 1-2 % of 300 s)
 DEFAULT_EVERY = 300.0
 MAX_SHARE = 0.01
-# the signals held until a check-point is written
-SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
 
 
 # the arrays every check-point has (records, times and PIV start states depend on the scene)
@@ -270,11 +268,6 @@ class Periodic:
             if note:
                 exc.kept_note = note
             raise
-
-    @property
-    def interrupted(self) -> bool:
-        """A signal arrived and waits for the next :meth:`poll`."""
-        return bool(self._seen)
 
     def finished(self, note: str) -> None:
         """The output is complete: a signal still waiting needs no check-point; ``note`` says so."""

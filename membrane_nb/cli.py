@@ -29,9 +29,6 @@ class Terminated(KeyboardInterrupt):
         self.signum = signum
 
 
-_SIGNALS = [signal.SIGINT, signal.SIGTERM] + ([signal.SIGHUP] if hasattr(signal, "SIGHUP") else [])
-
-
 def _handler(signum, frame):
     from .files import interrupt_or_defer
 
@@ -50,7 +47,9 @@ def _signals_as_interrupts(restore: bool):
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    old = {s: signal.signal(s, _handler) for s in _SIGNALS}
+    from .files import SIGNALS
+
+    old = {s: signal.signal(s, _handler) for s in SIGNALS}
     try:
         yield
     finally:

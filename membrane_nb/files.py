@@ -18,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import os
+import signal
 import tempfile
 from collections.abc import Iterable, Iterator
 from pathlib import Path
@@ -33,6 +34,10 @@ class WriteError(OSError):
 class OutputPathError(ValueError):
     """An output path that cannot be used: empty, not valid UTF-8, or naming a folder where a file is meant."""
 
+
+# the signals the package turns into interruptions (cli), holds while blocks of kernel work run
+# (threads) and answers with a check-point (checkpoint.Periodic)
+SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
 
 # Signals that arrive while a file is written are held until the write ends: an exception raised
 # inside the netCDF library's write (which holds xarray's lock) would leave that lock taken and the

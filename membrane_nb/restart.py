@@ -47,11 +47,15 @@ def checkpoint_path(output: str | Path) -> Path:
     return Path(f"{output}.checkpoint")
 
 
+def _remove_stale_partials(path: Path) -> None:
+    for tmp in stale_partials(path):
+        tmp.unlink(missing_ok=True)
+
+
 def discard(path: str | Path) -> None:
     """Remove the check-point ``path`` and the temporary files a killed write left beside it."""
     path = Path(path)
-    for tmp in stale_partials(path):
-        tmp.unlink(missing_ok=True)
+    _remove_stale_partials(path)
     path.unlink(missing_ok=True)
 
 
@@ -67,8 +71,7 @@ def resume(ens: Ensemble, path: str | Path) -> bool:
         The file is truncated, foreign, or of another scene, version or state layout.
     """
     path = Path(path)
-    for tmp in stale_partials(path):
-        tmp.unlink(missing_ok=True)
+    _remove_stale_partials(path)
     if not path.exists():
         return False
     ens.load_checkpoint(path)
@@ -221,7 +224,6 @@ def continue_from_file(ens: Ensemble, path: str | Path) -> None:
     state.status[...] = -1
     observer.records = defaultdict(list)
     observer.times = defaultdict(list)
-    observer.observed = set()
     run = ens.scene.run
     # in step order, and at each step in the observer's order: the records (and so the dataset's
     # variables) come in the order in which a direct run makes them

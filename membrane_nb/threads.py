@@ -23,6 +23,8 @@ import threading
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor, wait
 
+from .files import SIGNALS
+
 PARALLELISM = "thread pool over nogil kernels"  # how kernels use threads, for provenance and benchmarks
 _PREFIX = "membrane_nb"
 _lock = threading.Lock()
@@ -81,9 +83,6 @@ def _on_pool_thread() -> bool:
     return threading.current_thread().name.startswith(_PREFIX)
 
 
-_DEFERRED = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
-
-
 @contextlib.contextmanager
 def _signals_after() -> Iterator[None]:
     """In the main thread: record SIGINT, SIGTERM and SIGHUP during the block, deliver them after.
@@ -102,7 +101,7 @@ def _signals_after() -> Iterator[None]:
     seen: list[int] = []
     old = {}
     try:  # from the first swap on: a signal during the swaps still finds every handler restored
-        for s in _DEFERRED:
+        for s in SIGNALS:
             handler = signal.getsignal(s)
             if callable(handler) or handler == signal.default_int_handler:
                 old[s] = handler

@@ -17,7 +17,7 @@ ALLOWED = {
     "lattice": set(),
     "model": {"kernels", "lattice", "params", "rng"},
     "observables": {"lattice", "params"},
-    "threads": {"kernels"},
+    "threads": {"files", "kernels"},
     "state": {"lattice", "memory", "model", "params", "rng"},
     "dynamics": {"kernels", "state", "threads"},
     "observer": {"dynamics", "observables", "params", "state"},
