@@ -134,7 +134,7 @@ def _seconds(text: str) -> float | str:
 
 def _run(args) -> int:
     from .checkpoint import CheckpointError
-    from .files import check_output_file
+    from .files import check_output_file, completed_since, completed_writes
     from .io import to_dataset, write_netcdf
     from .params import SceneError
     from .progress import bar
@@ -163,27 +163,29 @@ def _run(args) -> int:
         discard(ckpt)
         return ds, path
 
-    with bar(scene.name, enabled=args.progress) as report:
-        try:
-            ds, path = execute(
-                scene,
-                checkpoint=ckpt,
-                checkpoint_every=args.checkpoint_every,
-                continue_from=args.continue_from,
-                progress=report,
-                say=print,
-                finish=write,
-                finished_note=f"{out} had been written completely before",
-            )
-        except CheckpointError as exc:
-            raise SceneError(f"{exc}; pass --fresh to discard it and start from t = 0") from None
+    mark = completed_writes()
     try:
+        with bar(scene.name, enabled=args.progress) as report:
+            try:
+                ds, path = execute(
+                    scene,
+                    checkpoint=ckpt,
+                    checkpoint_every=args.checkpoint_every,
+                    continue_from=args.continue_from,
+                    progress=report,
+                    say=print,
+                    finish=write,
+                    finished_note=f"{out} had been written completely before",
+                )
+            except CheckpointError as exc:
+                raise SceneError(f"{exc}; pass --fresh to discard it and start from t = 0") from None
         for line in summary_lines(ds):
             print(line)
-    except KeyboardInterrupt as exc:  # the output is whole and in place: say so
-        exc.written = str(path)
+        print(f"wrote {path}")
+    except BaseException as exc:  # an interruption once the output is whole and in place says so
+        if not getattr(exc, "kept_note", None) and completed_since(mark, out):
+            exc.written = str(out)
         raise
-    print(f"wrote {path}")
     return 0
 
 

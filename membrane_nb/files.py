@@ -44,6 +44,19 @@ SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if h
 # process hung in the clean-up. The command line's handlers call `interrupt_or_defer`.
 _writing = 0
 _pending: list[BaseException] = []
+# every file atomic_write put in place in this process, in order (recorded while signals are held,
+# so a caller can tell whether an interruption came before or after its output was complete)
+_completed: list[Path] = []
+
+
+def completed_writes() -> int:
+    """How many files :func:`atomic_write` has put in place in this process so far (a mark)."""
+    return len(_completed)
+
+
+def completed_since(mark: int, path: str | Path) -> bool:
+    """True when :func:`atomic_write` put ``path`` in place after ``mark`` (see :func:`completed_writes`)."""
+    return any(same_file(p, path) for p in _completed[mark:])
 
 
 def interrupt_or_defer(exc: BaseException) -> None:
@@ -129,6 +142,7 @@ def atomic_write(path: str | Path) -> Iterator[Path]:
         try:
             os.replace(tmp, path)
             renamed = True
+            _completed.append(path)
         finally:
             _writing -= 1
         _raise_pending()

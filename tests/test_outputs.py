@@ -115,11 +115,13 @@ def test_signals_at_several_moments_of_a_long_write_never_hang(tmp_path, sig, co
             assert err.strip().endswith("nothing was written"), err
 
 
-@pytest.mark.parametrize("moment", ["rename", "summary"])
+@pytest.mark.parametrize("moment", ["rename", "return", "summary"])
 def test_a_signal_after_the_file_is_in_place_says_it_was_written(tmp_path, capsys, monkeypatch, moment):
-    # deterministic versions of the window the test above can hit by chance: the signal arrives
-    # while the complete file is renamed into place, or while the summary is printed after it
+    # deterministic versions of the windows the test above can hit by chance: the signal arrives
+    # while the complete file is renamed into place, on the way back from the write (a CI run hit
+    # this one: the message said "nothing was written"), or while the summary is printed after it
     import membrane_nb.files
+    import membrane_nb.restart
     import membrane_nb.stats
 
     scene = tmp_path / "in.yaml"
@@ -133,6 +135,15 @@ def test_a_signal_after_the_file_is_in_place_says_it_was_written(tmp_path, capsy
             os.kill(os.getpid(), signal.SIGTERM)
 
         monkeypatch.setattr(membrane_nb.files.os, "replace", replace)
+    elif moment == "return":
+        real_discard = membrane_nb.restart.discard
+
+        def discard(path):  # called by the command right after write_netcdf returns
+            real_discard(path)
+            if path.name.endswith(".checkpoint") and out.is_file():
+                os.kill(os.getpid(), signal.SIGTERM)
+
+        monkeypatch.setattr(membrane_nb.restart, "discard", discard)
     else:
 
         def summary_lines(ds):
