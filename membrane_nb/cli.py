@@ -106,6 +106,13 @@ def _parser() -> argparse.ArgumentParser:
     ex.add_argument("--workers", type=int, help="run on a local dask cluster of this many worker processes")
     ex.add_argument("--scheduler", help="address of an existing dask scheduler")
     w.add_argument("--force", action="store_true", help="replace a sweep.nc of a different sweep in the folder")
+    w.add_argument(
+        "--format",
+        choices=("netcdf", "zarr"),
+        default="netcdf",
+        help="netcdf (default): point files combined into DIR/sweep.nc; zarr: every point written into "
+        "DIR/sweep.zarr by the process that ran it (pip install 'membrane_nb[zarr]')",
+    )
     w.add_argument("--no-progress", action="store_true", help="no progress bar")
     w.add_argument(
         "--checkpoint-every",
@@ -220,6 +227,7 @@ def _sweep(args) -> int:
         progress=not args.no_progress,
         force=args.force,
         checkpoint_every=args.checkpoint_every,
+        fmt=args.format,
     )
     n = 1
     for s in cfg.shape:

@@ -79,6 +79,18 @@ def _signals_held() -> Iterator[None]:
     _raise_pending()
 
 
+def raise_held() -> None:
+    """Inside :func:`atomic_write`'s block, raise an interruption held so far, now.
+
+    For writers that call the netCDF library many times (a streaming combine): between two calls
+    no library lock is held, so an interruption can take effect there instead of at the end.
+    """
+    if _pending:
+        exc = _pending.pop()
+        _pending.clear()
+        raise exc
+
+
 def _raise_pending() -> None:
     """Raise the interruption held during the write, once no write is in progress."""
     if not _writing and _pending:

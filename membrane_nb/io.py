@@ -150,8 +150,12 @@ def netcdf_encoding(ds: xr.Dataset) -> dict[str, dict]:
     return enc
 
 
-def write_netcdf(ds: xr.Dataset, path: str | Path, *, force: bool = True) -> Path:
+def write_netcdf(ds: xr.Dataset, path: str | Path, *, force: bool = True, classic: bool = False) -> Path:
     """Write ``ds`` to ``path`` atomically (see :func:`membrane_nb.files.atomic_write`).
+
+    ``classic`` writes the netCDF-3 64-bit-offset format instead of netCDF-4 (HDF5): the same
+    variables, attributes and values as xarray reads them, about twice as fast for files of
+    many small variables (a sweep's point files), without chunking or compression.
 
     Raises
     ------
@@ -162,7 +166,8 @@ def write_netcdf(ds: xr.Dataset, path: str | Path, *, force: bool = True) -> Pat
     """
     path = check_output_file(path, force=force)
     with atomic_write(path) as tmp:
-        ds.to_netcdf(tmp, engine="netcdf4", encoding=netcdf_encoding(ds))
+        fmt = "NETCDF3_64BIT" if classic else "NETCDF4"
+        ds.to_netcdf(tmp, engine="netcdf4", format=fmt, encoding=netcdf_encoding(ds))
     return path
 
 

@@ -52,18 +52,24 @@ def _remove_stale_partials(path: Path) -> None:
         tmp.unlink(missing_ok=True)
 
 
-def discard(path: str | Path) -> None:
-    """Remove the check-point ``path`` and the temporary files a killed write left beside it."""
+def discard(path: str | Path, tidy: bool = True) -> None:
+    """Remove the check-point ``path`` and (``tidy``) the temporary files a killed write left beside it.
+
+    ``tidy=False`` is for callers that remove those temporary files themselves, for a whole
+    folder at once (a sweep: looking for them lists the folder, once per point otherwise).
+    """
     path = Path(path)
-    _remove_stale_partials(path)
+    if tidy:
+        _remove_stale_partials(path)
     path.unlink(missing_ok=True)
 
 
-def resume(ens: Ensemble, path: str | Path) -> bool:
+def resume(ens: Ensemble, path: str | Path, tidy: bool = True) -> bool:
     """Load the check-point ``path`` into ``ens`` if it exists; True if it did.
 
-    Temporary files left by a write that was killed are removed first (the check-point itself,
-    renamed into place only when whole, is the previous one).
+    Temporary files left by a write that was killed are removed first, unless ``tidy`` is false
+    (see :func:`discard`); the check-point itself, renamed into place only when whole, is the
+    previous one.
 
     Raises
     ------
@@ -71,7 +77,8 @@ def resume(ens: Ensemble, path: str | Path) -> bool:
         The file is truncated, foreign, or of another scene, version or state layout.
     """
     path = Path(path)
-    _remove_stale_partials(path)
+    if tidy:
+        _remove_stale_partials(path)
     if not path.exists():
         return False
     ens.load_checkpoint(path)
@@ -255,6 +262,7 @@ def execute(
     say: Callable[[str], None] | None = None,
     finish: Callable[[RunResult], Any] | None = None,
     finished_note: str | None = None,
+    tidy: bool = True,
 ) -> Any:
     """Run ``scene`` to its end: resumed, check-pointed or continued as asked.
 
@@ -284,6 +292,9 @@ def execute(
         is returned.
     finished_note : str, optional
         What an interruption that waited for ``finish`` says (e.g. that the output is whole).
+    tidy : bool
+        Remove the temporary files of a killed check-point write before resuming (see
+        :func:`discard`).
 
     Returns
     -------
@@ -307,7 +318,7 @@ def execute(
     if checkpoint_every is not None:
         check_output_file(checkpoint, force=True, what="checkpoint", example="run.ckpt")
     ens = Ensemble(scene)
-    resumed = checkpoint is not None and resume(ens, checkpoint)
+    resumed = checkpoint is not None and resume(ens, checkpoint, tidy=tidy)
     if resumed:
         if say is not None:
             say(

@@ -33,7 +33,7 @@ ALLOWED = {
     "figures": {"files", "io", "params", "scene", "theory"},
     "restart": {"checkpoint", "engine", "files", "io", "observables", "params", "scene"},
     "api": {"io", "scene", "params", "progress", "restart"},
-    "sweep": {"engine", "files", "io", "memory", "observables", "params", "restart", "scene", "sweep"},
+    "sweep": {"engine", "files", "io", "memory", "observables", "params", "restart", "scene", "stats", "sweep"},
     "bench": {"dynamics", "files", "lattice", "model", "scene", "state", "threads"},
     "cli": {
         "api",

@@ -60,7 +60,7 @@ def test_grid_points_and_stable_keys(tmp_path):
     "sweep,fragment",
     [
         ({**TINY, "grid": {"xii": [1.0]}}, "grid.xii: unknown model key; did you mean 'xi'?"),
-        ({**TINY, "grid": {"N": [8, 16]}}, "grid.N: cannot vary"),
+        ({**TINY, "grid": {"N": [6, 1]}}, "grid point (N=1): model.N"),
         ({**TINY, "grid": {"sigma": []}}, "grid.sigma: expected a non-empty list"),
         ({**TINY, "grid": {"epsilon": [0.1, 0.7]}}, "model.epsilon"),
         ({**TINY, "grdi": {}}, "grdi: unknown key; did you mean 'grid'?"),

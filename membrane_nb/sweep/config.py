@@ -36,8 +36,6 @@ from .grid import points
 
 _TOP = ("scene", "set", "grid")
 MAX_POINTS = 100_000  # grid points of one sweep (each is checked before anything runs)
-# N changes the shape of every observable; one sweep per N keeps the dataset rectangular
-_NOT_IN_GRID = ("N",)
 
 
 @dataclass(frozen=True)
@@ -120,14 +118,8 @@ def parse_sweep(raw: Any, where: str = "sweep", text: str = "") -> SweepConfig:
 def _grid_axis(where: str, key: str, values: Any) -> tuple[str, tuple]:
     """One checked grid axis ``(key, values)``: a model key, distinct values, kappa as pairs."""
     model_keys = schema()["model"]
-    allowed = [k for k in model_keys if k not in _NOT_IN_GRID]
+    allowed = list(model_keys)
     if key not in allowed:
-        if key in _NOT_IN_GRID:
-            raise _err(
-                where,
-                f"grid.{key}",
-                "cannot vary within one sweep (it changes every shape); run one sweep per value",
-            )
         hint = did_you_mean(str(key), allowed)
         raise _err(where, f"grid.{key}", f"unknown model key{hint} (allowed: {', '.join(allowed)})")
     if not isinstance(values, list) or not values:

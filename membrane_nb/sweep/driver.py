@@ -10,36 +10,30 @@ whatever the executor, the number of workers or the number of restarts.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import time
-from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
-import yaml
 
 from ..engine import DivergenceError
 from ..files import file_lock, partial_prefix
-from ..io import open_run, write_netcdf
-from ..observables import unit_attrs
-from ..params import ModelParams, SceneError
+from ..io import write_netcdf
+from ..params import SceneError
 from ..restart import CheckpointError, checkpoint_path, discard, execute
 from ..scene import load_scene
+from . import zarrstore
+from .combine import write_combined
 from .config import SweepConfig
 from .grid import Point, points
+from .layout import point_coords, point_dataset
 
 SWEEP_FILE = "sweep.nc"
 LOCK_FILE = ".sweep.lock"  # held while sweep.nc is checked and written
 LOCK_DIR = ".locks"  # one lock file per point, held while the point runs
 CONNECT_TIMEOUT_S = 10
-# variables that are the same at every point (the bond table) are stored once
-_STATIC = ("bond_cell",)
-# netCDF attributes of each model key as a grid coordinate: CF units "1" and the model unit in model_units
-# (UDUNITS reads "a0" as dimensionless and cannot read "f0"; see observables.unit_attrs)
-_MODEL_META = {
-    f.name: {**unit_attrs(f.metadata["units"] or "1"), "long_name": f.metadata["doc"]} for f in fields(ModelParams)
-}
 
 
 def _complete(path: Path, key: str) -> bool:
@@ -65,8 +59,32 @@ def _remove_partials(out_dir: Path, key: str) -> None:
         tmp.unlink(missing_ok=True)
 
 
-def run_point(raw: dict, key: str, out_dir: str, wait: bool = False, checkpoint_every: float | None = None) -> dict:
-    """Run one grid point and write its dataset to ``out_dir/point-<key>.nc``.
+@contextlib.contextmanager
+def _local_locks():
+    """Let xarray lock its file writes within this process, as it does outside dask.
+
+    On a dask worker xarray takes a ``distributed.Lock`` (a round trip to the scheduler) for
+    every write to a netCDF file: measured, 0.5 s per point file instead of 0.03 s. A point file
+    is written by one process only (under its point lock), so a process-local lock is enough.
+    """
+    try:
+        import dask
+    except ImportError:
+        yield
+        return
+    with dask.config.set(scheduler="synchronous"):
+        yield
+
+
+def run_point(
+    cfg: SweepConfig,
+    point: Point,
+    out_dir: str,
+    wait: bool = False,
+    checkpoint_every: float | None = None,
+    store: str | None = None,
+) -> dict:
+    """Run one grid point and write its dataset to ``out_dir/point-<key>.nc`` (or into ``store``).
 
     Idempotent and safe for concurrent use: the point is run under an
     exclusive lock (``out_dir/.locks/point-<key>.lock``), so two processes
@@ -76,10 +94,10 @@ def run_point(raw: dict, key: str, out_dir: str, wait: bool = False, checkpoint_
 
     Parameters
     ----------
-    raw : dict
-        The point's resolved scene.
-    key : str
-        Its stable identity (:attr:`membrane_nb.sweep.grid.Point.key`).
+    cfg : SweepConfig
+        The sweep (for the point's grid coordinates and its place in the output).
+    point : Point
+        The grid point.
     out_dir : str
     wait : bool
         Wait for another process that holds the point's lock (and then skip the
@@ -90,46 +108,70 @@ def run_point(raw: dict, key: str, out_dir: str, wait: bool = False, checkpoint_
         end it). A check-point present is resumed from whether or not this is given; one that
         cannot be (another package version, a damaged file) is removed and the point run from
         the start, which the returned ``note`` says.
+    store : str, optional
+        A Zarr store (``DIR/sweep.zarr``, see :mod:`membrane_nb.sweep.zarrstore`): the point is
+        written into its region there, not into a point file. A finished point file of the point
+        is copied into the store instead of being run again.
 
     Returns
     -------
-    dict with ``key``, ``status`` (``"ran"``, ``"exists"`` or, without
-    ``wait``, ``"busy"``), ``wall_seconds`` and ``bond_updates_per_second``
-    (NaN unless the point ran here), ``resumed_from_step`` (0 unless a check-point was
-    resumed from) and ``note`` (why a check-point was not used, or empty).
+    dict with ``key``, ``status`` (``"ran"``, ``"exists"``, ``"copied"`` (from its point
+    file into the store) or, without ``wait``, ``"busy"``), ``wall_seconds`` and
+    ``bond_updates_per_second`` (NaN unless the point ran here), ``resumed_from_step`` (0
+    unless a check-point was resumed from) and ``note`` (why a check-point was not used, or
+    empty).
     """
     from ..io import to_dataset
 
+    key = point.key
     out = Path(out_dir)
-    path = out / f"point-{key}.nc"
+    path = out / point.filename
     ckpt = checkpoint_path(path)
     nan = float("nan")
     idle = {"wall_seconds": nan, "bond_updates_per_second": nan, "resumed_from_step": 0, "note": ""}
+    coords = point_coords(cfg, point)
     with file_lock(_lock_path(out, key), blocking=wait) as held:
         if not held:
             return {"key": key, "status": "busy", **idle}
-        _remove_partials(out, key)
-        if _complete(path, key):
-            discard(ckpt)  # left by a process killed between writing the point and removing it
+        # temporary files of killed writes are removed for the whole folder, before and after the
+        # sweep (_clean_partials); looking for them here would list the folder once per point
+        if store is not None and zarrstore.is_done(cfg, point, Path(store), out):
+            discard(ckpt, tidy=False)
             return {"key": key, "status": "exists", **idle}
+        if _complete(path, key):
+            discard(ckpt, tidy=False)  # left by a process killed between writing the point and removing it
+            if store is None:
+                return {"key": key, "status": "exists", **idle}
+            with xr.open_dataset(path, engine="netcdf4") as ds:
+                zarrstore.write_point(cfg, point, ds.load(), Path(store), out)
+            return {"key": key, "status": "copied", **idle}
         t0 = time.perf_counter()
-        scene = load_scene(raw)
+        scene = load_scene(point.raw)
 
         def write(result):  # with check-points, inside the run's signal handling
-            ds = to_dataset(result)
-            ds.attrs["point_key"] = key
-            ds.attrs["point_wall_seconds"] = time.perf_counter() - t0
-            write_netcdf(ds, path, force=True)
-            discard(ckpt)
-            return result, ds.attrs["point_wall_seconds"]
+            wall = time.perf_counter() - t0
+            ds = point_dataset(to_dataset(result), coords, key, wall)
+            with _local_locks():
+                if store is None:
+                    write_netcdf(ds, path, force=True, classic=True)
+                else:
+                    zarrstore.write_point(cfg, point, ds, Path(store), out)
+            discard(ckpt, tidy=False)
+            return result, wall
 
-        run = {"checkpoint": ckpt, "checkpoint_every": checkpoint_every, "finish": write, "finished_note": ""}
+        run = {
+            "checkpoint": ckpt,
+            "checkpoint_every": checkpoint_every,
+            "finish": write,
+            "finished_note": "",
+            "tidy": False,
+        }
         note = ""
         try:
             result, wall = execute(scene, **run)
         except CheckpointError as exc:
             note = f"{exc}; removed, the point ran from t = 0"
-            discard(ckpt)
+            discard(ckpt, tidy=False)
             result, wall = execute(scene, **run)
     return {
         "key": key,
@@ -139,135 +181,6 @@ def run_point(raw: dict, key: str, out_dir: str, wait: bool = False, checkpoint_
         "resumed_from_step": result.stats["resumed_from_step"],
         "note": note,
     }
-
-
-def _grid_coords(cfg: SweepConfig) -> tuple[list[str], dict]:
-    dims, coords = [], {}
-    for key, values in cfg.grid:
-        meta = _MODEL_META[key]
-        if key == "kappa":
-            dims.append("kappa")
-            coords["kappa"] = (
-                "kappa",
-                np.arange(len(values)),
-                {"units": "1", "long_name": "index of the stiffness range"},
-            )
-            for j, name in enumerate(("kappa_min", "kappa_max")):
-                coords[name] = (
-                    "kappa",
-                    np.array([v[j] for v in values], dtype=np.float64),
-                    {**meta, "long_name": f"{name} of the stiffness range"},
-                )
-        else:
-            dims.append(key)
-            arr = np.array(values)
-            attrs = dict(meta)
-            if arr.dtype.kind in "US":  # a label (drive, far_edge): no units
-                attrs.pop("units")
-            coords[key] = (key, arr, attrs)
-    return dims, coords
-
-
-# point-file attributes that are the same at every grid point and describe the whole sweep
-_KEPT_ATTRS = (
-    "membrane_nb_version",
-    "numba_version",
-    "numpy_version",
-    "xarray_version",
-    "python_version",
-    "seed",
-    "drive",
-    "precision",
-    "velocity_definition",
-    "units_note",
-    "model_units_scales",
-    "Conventions",  # as the point files (older point files, reused by a rerun, had none)
-    "noise_tails",
-    "velocity_correlation_note",
-    "order_parameter_zero_below",
-)
-
-
-def _per_point(dsets: list[xr.Dataset], pts: list[Point], gdims: tuple[str, ...], shape) -> dict:
-    """The variables over the grid dims: point key, dt and integrator (and their choice), timing."""
-    data_vars: dict = {}
-    data_vars["point_key"] = (
-        tuple(gdims),
-        np.array([p.key for p in pts]).reshape(shape),
-        {"units": "1", "long_name": "file point-<key>.nc of the grid point"},
-    )
-    wall = np.array([ds.attrs["point_wall_seconds"] for ds in dsets]).reshape(shape)
-    rate = np.array([ds.attrs["stats_bond_updates_per_second"] for ds in dsets]).reshape(shape)
-    data_vars["dt"] = (
-        tuple(gdims),
-        np.array([float(ds.attrs["dt"]) for ds in dsets]).reshape(shape),
-        {**unit_attrs("t0"), "long_name": "time step dt the grid point ran with"},
-    )
-    data_vars["integrator"] = (
-        tuple(gdims),
-        np.array([str(ds.attrs["integrator"]) for ds in dsets]).reshape(shape),
-        {"units": "1", "long_name": "integrator the grid point ran with (euler or heun)"},
-    )
-    if any("dt_auto" in ds.attrs for ds in dsets):
-        data_vars["dt_auto"] = (
-            tuple(gdims),
-            np.array([str(ds.attrs.get("dt_auto", "")) for ds in dsets]).reshape(shape),
-            {"units": "1", "long_name": "how run.dt: auto chose dt and the integrator of the grid point"},
-        )
-    data_vars["timing_wall_seconds"] = (tuple(gdims), wall, {"units": "s", "long_name": "wall time of the point"})
-    data_vars["timing_bond_updates_per_second"] = (
-        tuple(gdims),
-        rate,
-        {"units": "1/s", "long_name": "kernel throughput of the point"},
-    )
-    return data_vars
-
-
-def combine(cfg: SweepConfig, out_dir: str | Path) -> xr.Dataset:
-    """Combine the point files of a finished sweep into one labelled dataset.
-
-    The grid axes come first (a ``kappa`` axis of [kappa_min, kappa_max] pairs is an index
-    with coordinates ``kappa_min``/``kappa_max``), then each observable's own dims.
-    What may differ between points is a variable over the grid dims, never a
-    global attribute: the time step and integrator each point ran with
-    (``dt``, ``integrator``; they differ with ``run.dt: auto``, whose choice is
-    ``dt_auto``), and its wall time and throughput (``timing_*``).
-    """
-    out_dir = Path(out_dir)
-    pts = points(cfg)
-    dsets = [open_run(out_dir / p.filename) for p in pts]
-    first = dsets[0]
-    gdims, coords = _grid_coords(cfg)
-    shape = cfg.shape
-    for name, c in first.coords.items():
-        for ds in dsets[1:]:
-            if not np.array_equal(ds[name].values, c.values):
-                raise ValueError(f"coordinate {name} differs between grid points")
-        coords[name] = c
-    data_vars = {}
-    for name, var in first.data_vars.items():
-        if name in _STATIC:
-            data_vars[name] = var
-            continue
-        arr = np.stack([ds[name].values for ds in dsets]).reshape(shape + var.shape)
-        data_vars[name] = (tuple(gdims) + var.dims, arr, dict(var.attrs))
-    data_vars.update(_per_point(dsets, pts, tuple(gdims), shape))
-    ds = xr.Dataset(data_vars, coords=coords)
-    # dt and integrator are per point (variables above); a gridded model key (drive) is a coordinate
-    ds.attrs.update({k: first.attrs[k] for k in _KEPT_ATTRS if k in first.attrs and k not in gdims})
-    # no time in the history: sweep.nc is the same whenever, however and in how many restarts it ran
-    # (only timing_* differ); each point file's history has the time its point ran
-    ds.attrs.update(
-        title=f"membrane_nb sweep {cfg.name}",
-        history=f"membrane_nb {first.attrs.get('membrane_nb_version', '?')}: sweep {cfg.name}, "
-        f"{len(pts)} grid points run into point-<key>.nc and combined into {SWEEP_FILE}",
-        sweep_name=cfg.name,
-        sweep_yaml=cfg.text,
-        base_scene_yaml=yaml.safe_dump(cfg.base, sort_keys=False, default_flow_style=None),
-        grid_dims=" ".join(gdims),
-        common_random_numbers="realization r uses the same random numbers at every grid point",
-    )
-    return ds
 
 
 def _clean_partials(out_dir: Path) -> None:
@@ -284,7 +197,12 @@ def _executor_env(workers: int) -> dict:
     return {"NUMBA_NUM_THREADS": str(max(1, cores // workers))}
 
 
-def _n_complete(out_dir: Path, pts: list[Point]) -> int:
+FORMATS = ("netcdf", "zarr")
+
+
+def _n_complete(out_dir: Path, pts: list[Point], done: set[str] | None = None) -> int:
+    if done is not None:
+        return len(done)
     return sum((out_dir / p.filename).exists() for p in pts)
 
 
@@ -306,6 +224,38 @@ def _check_existing(cfg: SweepConfig, out_dir: Path, pts: list[Point], force: bo
         )
 
 
+class _Progress:
+    """The sweep's bar: points done (of all), points failed, and tqdm's ETA; or nothing."""
+
+    def __init__(self, cfg: SweepConfig, total: int, done: int, enabled: bool):
+        self.failed = 0
+        self.bar = None
+        if enabled:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, initial=done, unit="point", desc=cfg.name)
+            self.bar.set_postfix(failed=0)
+
+    def write(self, line: str) -> None:
+        if self.bar is not None:
+            self.bar.write(line)
+        else:
+            print(line)
+
+    def done(self) -> None:
+        if self.bar is not None:
+            self.bar.update(1)
+
+    def fail(self) -> None:
+        self.failed += 1
+        if self.bar is not None:
+            self.bar.set_postfix(failed=self.failed)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
 def run_sweep(
     cfg: SweepConfig,
     out_dir: str | Path,
@@ -316,8 +266,9 @@ def run_sweep(
     retries: int = 2,
     force: bool = False,
     checkpoint_every: float | None = None,
+    fmt: str = "netcdf",
 ) -> Path:
-    """Run every unfinished point of a sweep and write ``out_dir/sweep.nc``.
+    """Run every unfinished point of a sweep and write ``out_dir/sweep.nc`` (or ``out_dir/sweep.zarr``).
 
     Several sweeps may run into one folder at once (each point is run by one
     of them, see :func:`run_point`); each waits for the points the others are
@@ -336,106 +287,122 @@ def run_sweep(
         Address of an existing dask scheduler (e.g. one started by
         dask-jobqueue); ``out_dir`` must be on a file system the workers share.
     progress : bool
-        tqdm bar over points, with ETA.
+        tqdm bar over points: done, failed, ETA.
     retries : int
         dask retries per point (a lost worker's point is rerun).
     force : bool
-        Replace a ``sweep.nc`` in ``out_dir`` that belongs to a different sweep.
+        Replace a ``sweep.nc`` (or ``sweep.zarr``) in ``out_dir`` that belongs to a different sweep.
     checkpoint_every : float, optional
         Check-point every running point every that many seconds of wall time
         (``point-<key>.nc.checkpoint`` in ``out_dir``, see :func:`run_point`), so that a
         killed sweep loses at most that much of each point it was running. A resumed sweep
         continues every point that has a check-point from it.
+    fmt : {"netcdf", "zarr"}
+        ``netcdf``: a file per point, combined into ``sweep.nc`` at the end (streaming, see
+        :mod:`membrane_nb.sweep.combine`). ``zarr``: every point written into its region of
+        ``sweep.zarr`` by the process that ran it (:mod:`membrane_nb.sweep.zarrstore`), no point
+        files.
 
     Returns
     -------
-    Path of ``sweep.nc``.
+    Path of ``sweep.nc`` or ``sweep.zarr``.
 
     Raises
     ------
     FileExistsError
         ``out_dir/sweep.nc`` belongs to a different sweep and ``force`` is false.
     DivergenceError
-        A point diverged; the message names the grid point. Like an
-        interruption, it carries ``sweep_note``: how many points are complete
-        and kept for a rerun.
+        Points diverged; the message names the first (and how many more). The other points
+        all ran first. Like an interruption, it carries ``sweep_note``: how many points are
+        complete and kept for a rerun.
     """
+    if fmt not in FORMATS:
+        raise SceneError(f"--format: must be one of {', '.join(FORMATS)}, got {fmt!r}")
     if workers is not None and scheduler is not None:
         raise SceneError("--workers and --scheduler: give one, not both")
     if workers is not None and workers < 1:
         raise SceneError(f"--workers: must be an integer >= 1, got {workers}")
+    if fmt == "zarr":
+        zarrstore.require_zarr()
     out_dir = Path(out_dir)
     pts = points(cfg)
-    _check_existing(cfg, out_dir, pts, force)
+    store = out_dir / zarrstore.STORE if fmt == "zarr" else None
+    if store is None:
+        _check_existing(cfg, out_dir, pts, force)
+    else:
+        zarrstore.check_store(cfg, store, out_dir, force)
     client = _connect(scheduler) if scheduler is not None else None  # before anything is created
     try:
-        pending = _pending(out_dir, pts)
+        pending = _pending(out_dir, pts, cfg, store)
     except BaseException:
         if client is not None:
             client.close()
         raise
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(pts), initial=len(pts) - len(pending), unit="point", desc=cfg.name)
+    bar = _Progress(cfg, len(pts), len(pts) - len(pending), progress)
+    failures: list[tuple[Point, DivergenceError]] = []
+    run = {"cfg": cfg, "out_dir": out_dir, "bar": bar, "failures": failures, "ckpt": checkpoint_every, "store": store}
     try:
         if workers is not None or client is not None:
-            _run_dask(pending, out_dir, workers, client, retries, bar, checkpoint_every)
+            _run_dask(pending, workers=workers, client=client, retries=retries, **run)
         else:
-            busy = _run_serial(pending, out_dir, bar, False, checkpoint_every)
-            _run_serial(busy, out_dir, bar, True, checkpoint_every)  # points another process was running
+            busy = _run_serial(pending, wait=False, **run)
+            _run_serial(busy, wait=True, **run)  # points another process was running
+        if failures:
+            p, exc = failures[0]
+            more = f" (and {len(failures) - 1} more points diverged)" if len(failures) > 1 else ""
+            raise type(exc)(f"{p.label}: {exc}{more}")
     except BaseException as exc:
-        n = _n_complete(out_dir, pts)
+        n = _n_complete(out_dir, pts, zarrstore.done(cfg, store, out_dir) if store is not None else None)
         exc.sweep_note = (
             f"{n} of {len(pts)} points are complete in {out_dir} and kept; rerun the same command to resume"
         )
         raise
     finally:
-        if bar is not None:
-            bar.close()
+        bar.close()
+    _clean_partials(out_dir)
+    if store is not None:
+        with file_lock(out_dir / LOCK_FILE):
+            return zarrstore.finish(cfg, store)
     with file_lock(out_dir / LOCK_FILE):
         _check_existing(cfg, out_dir, pts, force)  # a different sweep may have finished meanwhile
-        ds = combine(cfg, out_dir)
-        return write_netcdf(ds, out_dir / SWEEP_FILE, force=True)
+        return write_combined(cfg, out_dir, out_dir / SWEEP_FILE)
 
 
-def _pending(out_dir: Path, pts: list[Point]) -> list[Point]:
+def _pending(out_dir: Path, pts: list[Point], cfg: SweepConfig, store: Path | None) -> list[Point]:
     """Create ``out_dir`` if needed, remove stale temporary files; the points still to run."""
     out_dir.mkdir(parents=True, exist_ok=True)
     if not os.access(out_dir, os.W_OK | os.X_OK):
         raise PermissionError(f"{out_dir}: folder is not writable")
     _clean_partials(out_dir)
+    if store is not None:
+        (out_dir / LOCK_DIR).mkdir(exist_ok=True)
+        done = zarrstore.done(cfg, store, out_dir)
+        return [p for p in pts if p.key not in done]
     return [p for p in pts if not _complete(out_dir / p.filename, p.key)]
 
 
-def _report(p: Point, info: dict, bar) -> None:
+def _report(p: Point, info: dict, bar: _Progress) -> None:
     """Say when a point resumed from its check-point, or why its check-point was not used."""
-    lines = []
     if info["resumed_from_step"]:
-        lines.append(f"{p.label}: resumed from its check-point at step {info['resumed_from_step']}")
+        bar.write(f"{p.label}: resumed from its check-point at step {info['resumed_from_step']}")
     if info["note"]:
-        lines.append(f"{p.label}: {info['note']}")
-    for line in lines:
-        if bar is not None:
-            bar.write(line)
-        else:
-            print(line)
+        bar.write(f"{p.label}: {info['note']}")
 
 
-def _run_serial(pending: list[Point], out_dir: Path, bar, wait: bool, checkpoint_every=None) -> list[Point]:
+def _run_serial(pending: list[Point], *, cfg, out_dir: Path, bar, failures, ckpt, store, wait: bool) -> list[Point]:
     busy = []
     for p in pending:
         try:
-            info = run_point(p.raw, p.key, str(out_dir), wait, checkpoint_every)
+            info = run_point(cfg, p, str(out_dir), wait, ckpt, None if store is None else str(store))
         except DivergenceError as exc:
-            raise type(exc)(f"{p.label}: {exc}") from None
-        status = info["status"]
+            failures.append((p, exc))
+            bar.fail()
+            continue
         _report(p, info, bar)
-        if status == "busy":
+        if info["status"] == "busy":
             busy.append(p)
-        elif bar is not None:
-            bar.update(1)
+        else:
+            bar.done()
     return busy
 
 
@@ -449,7 +416,23 @@ def _connect(scheduler: str):
         raise SceneError(f"--scheduler: cannot connect to {scheduler} ({reason[:100]})") from None
 
 
-def _run_dask(pending: list[Point], out_dir: Path, workers, client, retries, bar, checkpoint_every=None) -> None:
+def _dashboard(client, bar: _Progress) -> None:
+    """Print where the cluster's dashboard is (it needs bokeh, which dask does not install)."""
+    try:
+        import bokeh  # noqa: F401
+
+        link = client.dashboard_link
+    except ImportError:
+        link = None
+    if link:
+        bar.write(f"dask dashboard: {link}")
+    else:
+        bar.write("dask dashboard: not available (pip install bokeh to get one)")
+
+
+def _run_dask(
+    pending: list[Point], *, cfg, out_dir: Path, bar, failures, ckpt, store, workers, client, retries
+) -> None:
     """Run ``pending`` on ``client`` (an existing cluster's, closed at the end) or on a new local cluster."""
     import logging
 
@@ -457,22 +440,36 @@ def _run_dask(pending: list[Point], out_dir: Path, workers, client, retries, bar
 
     cluster = None
     if client is None:
+        try:
+            import bokeh  # noqa: F401
+
+            dashboard = ":0"
+        except ImportError:
+            dashboard = None
         cluster = LocalCluster(
-            n_workers=workers, threads_per_worker=1, processes=True, env=_executor_env(workers), dashboard_address=None
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            env=_executor_env(workers),
+            dashboard_address=dashboard,
         )
         client = Client(cluster)
+    _dashboard(client, bar)
     failed = True
     try:
         todo, wait = pending, False
+        where = str(out_dir.resolve())
+        zstore = None if store is None else str(store.resolve())
         while todo:
             futures = {
                 client.submit(
                     run_point,
-                    p.raw,
-                    p.key,
-                    str(out_dir.resolve()),
+                    cfg,
+                    p,
+                    where,
                     wait,
-                    checkpoint_every,
+                    ckpt,
+                    zstore,
                     key=f"point-{p.key}-{int(wait)}",
                     retries=retries,
                     pure=False,
@@ -485,15 +482,14 @@ def _run_dask(pending: list[Point], out_dir: Path, workers, client, retries, bar
                 try:
                     info = fut.result()
                 except DivergenceError as exc:
-                    for other in futures:
-                        other.cancel()
-                    raise type(exc)(f"{p.label}: {exc}") from None
-                status = info["status"]
+                    failures.append((p, exc))
+                    bar.fail()
+                    continue
                 _report(p, info, bar)
-                if status == "busy":
+                if info["status"] == "busy":
                     busy.append(p)
-                elif bar is not None:
-                    bar.update(1)
+                else:
+                    bar.done()
             todo, wait = busy, True
         failed = False
     finally:

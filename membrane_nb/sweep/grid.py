@@ -18,8 +18,8 @@ from typing import Protocol
 from .. import __version__
 
 # bump when a change makes old point files incompatible
-# (2: the variable renames of CHANGELOG.md, "Names")
-FORMAT = "membrane_nb-point-2/" + ".".join(__version__.split(".")[:2])
+# (2: the variable renames of CHANGELOG.md, "Names"; 3: grid coordinates and per-point variables in the file)
+FORMAT = "membrane_nb-point-3/" + ".".join(__version__.split(".")[:2])
 
 
 @dataclass(frozen=True)

@@ -284,11 +284,27 @@ BUGS: tuple[Bug, ...] = (
     ),
     Bug(
         "combine-order",
-        "membrane_nb/sweep/driver.py",
-        "arr = np.stack([ds[name].values for ds in dsets]).reshape(shape + var.shape)",
-        "arr = np.stack([ds[name].values for ds in dsets][::-1]).reshape(shape + var.shape)",
-        "combine puts the point results in reverse grid order",
-        ("tests/test_sweep.py",),
+        "membrane_nb/sweep/combine.py",
+        "                where = region(cfg, p)\n",
+        "                where = region(cfg, group.points[len(group.points) - 1 - k])\n",
+        "the streaming combine puts the point results in reverse grid order",
+        ("tests/test_sweep.py", "tests/test_sweep_scale.py"),
+    ),
+    Bug(
+        "point-file-first-grid-value",
+        "membrane_nb/sweep/layout.py",
+        "(dim, values[index[dim] : index[dim] + 1], attrs)",
+        "(dim, values[0:1], attrs)",
+        "every point file says it is at the first value of each grid axis",
+        ("tests/test_sweep_scale.py",),
+    ),
+    Bug(
+        "zarr-resume-ignores-done-marks",
+        "membrane_nb/sweep/zarrstore.py",
+        "            if marks[idx]:\n",
+        "            if True:\n",
+        "a resumed Zarr sweep takes every point of a group with a template as done",
+        ("tests/test_sweep_scale.py",),
     ),
     # -- I/O and the command line -------------------------------------------------------------------
     Bug(

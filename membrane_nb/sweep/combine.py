@@ -1,0 +1,269 @@
+"""Combining the point files of a finished sweep into ``sweep.nc``, one point at a time.
+
+The combined file is created with its full shape and filled point by point, so
+a combine holds about one point in memory whatever the number of points:
+
+1. xarray writes the file's layout from the first point: coordinates, the
+   static variables, attributes;
+2. one pass over the points (each file opened once, with netCDF4) copies each
+   point's large variables into their place, variable by variable, exactly as
+   the point file stores them (type, attributes, fill value), chunked so that
+   one point is one chunk; it checks that the coordinates agree between the
+   points and collects the small per-point variables over the grid dims;
+3. xarray writes those per-point variables.
+
+A grid over ``N`` gives a tree (netCDF groups ``N32``, ``N64``, ...; see
+:mod:`membrane_nb.sweep.layout`); the root then collects, over a dim ``N``, the
+variables whose dims and coordinates are the same in every group.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+import yaml
+
+from ..files import atomic_write, raise_held
+from ..io import netcdf_encoding
+from .grid import Point
+from .layout import STATIC, Group, full_coords, grid_dims, group_coords, group_dims, groups, region, shape_keys
+
+# point-file attributes that are the same at every grid point and describe the whole sweep
+_KEPT_ATTRS = (
+    "membrane_nb_version",
+    "numba_version",
+    "numpy_version",
+    "xarray_version",
+    "python_version",
+    "seed",
+    "drive",
+    "precision",
+    "velocity_definition",
+    "units_note",
+    "model_units_scales",
+    "Conventions",
+    "noise_tails",
+    "velocity_correlation_note",
+    "order_parameter_zero_below",
+)
+_MAX_CHUNK_BYTES = 2**31  # HDF5 chunks must stay below 4 GiB; a point larger than this is chunked by netCDF
+
+
+def sweep_attrs(cfg, first: dict, group: str = "", into: str = "sweep.nc") -> dict:
+    """Global attributes of a combined sweep (or of one of its groups) from its first point's attributes.
+
+    No time is recorded: the combined data are the same whenever, however and in how many restarts
+    the sweep ran (only ``timing_*`` differ); each point file's history has the time its point ran.
+    """
+    gdims = grid_dims(cfg)
+    attrs = {k: first[k] for k in _KEPT_ATTRS if k in first and k not in gdims}
+    n = math.prod(cfg.shape)
+    attrs.update(
+        title=f"membrane_nb sweep {cfg.name}" + (f", group {group}" if group else ""),
+        history=f"membrane_nb {first.get('membrane_nb_version', '?')}: sweep {cfg.name}, "
+        f"{n} grid points run into point-<key>.nc and combined into {into}"
+        if into.endswith(".nc")
+        else f"{n} grid points written into {into}",
+        sweep_name=cfg.name,
+        sweep_yaml=cfg.text,
+        base_scene_yaml=yaml.safe_dump(cfg.base, sort_keys=False, default_flow_style=None),
+        grid_dims=" ".join(gdims),
+        common_random_numbers="realization r uses the same random numbers at every grid point",
+    )
+    if group:
+        attrs["sweep_group"] = group
+    return attrs
+
+
+def _streamed(var: xr.Variable, gdims: tuple[str, ...]) -> bool:
+    """True for the variables copied point by point: numbers with dims besides the grid's."""
+    return var.dtype.kind in "biuf" and any(d not in gdims for d in var.dims)
+
+
+class _Schema:
+    """What the first point of a group fixes: variable names and kinds, coordinates, attributes."""
+
+    def __init__(self, ds: xr.Dataset, gdims: tuple[str, ...]):
+        self.names = list(ds.data_vars)
+        self.streamed = [n for n in self.names if n not in STATIC and _streamed(ds[n].variable, gdims)]
+        self.small = [n for n in self.names if n not in STATIC and n not in self.streamed]
+        self.static = {n: ds[n].load() for n in self.names if n in STATIC}
+        self.coords = {n: c.load() for n, c in ds.coords.items() if not set(c.dims) & set(gdims)}
+        self.attrs = dict(ds.attrs)
+        self.var_attrs = {n: dict(ds[n].attrs) for n in self.names}
+
+
+def _write_group(cfg, group: Group, files: list[Path], target: Path, mode: str) -> None:
+    """Write one group (or the whole sweep) into ``target``, opening each point file once.
+
+    xarray writes the layout (coordinates, the static variables, attributes) from the first
+    point; netCDF4 then creates the large variables as the point files store them and copies
+    each point's into its place; the per-point variables over the grid dims, collected on the
+    way, are written last with xarray.
+    """
+    import netCDF4
+
+    gdims = grid_dims(cfg)
+    with xr.open_dataset(files[0], engine="netcdf4") as first:
+        schema = _Schema(first, gdims)
+    coords = group_coords(cfg, group)
+    layout = xr.Dataset(dict(schema.static), coords={**schema.coords, **coords.coords})
+    layout.attrs.update(sweep_attrs(cfg, schema.attrs, group.name))
+    layout.attrs.update(group.values)
+    layout.to_netcdf(target, mode=mode, group=group.name or None, engine="netcdf4", encoding=netcdf_encoding(layout))
+    small: dict[str, list] = {n: [] for n in schema.small}
+    with netCDF4.Dataset(target, "a") as nc:
+        g = nc.groups[group.name] if group.name else nc
+        g.set_auto_maskandscale(False)
+        reference: dict[str, np.ndarray] = {}
+        for k, (p, f) in enumerate(zip(group.points, files, strict=True)):
+            with netCDF4.Dataset(f) as src:
+                src.set_auto_maskandscale(False)
+                if k == 0:
+                    _define(g, src, schema.streamed, gdims, group)
+                    reference = {n: src.variables[n][...] for n in schema.coords}
+                _check(src, p, schema, reference)
+                where = region(cfg, p)
+                for name in schema.streamed:
+                    dst = g.variables[name]
+                    index = tuple(where.get(d, slice(None)) for d in dst.dimensions)
+                    slot = tuple(1 if d in where else n for d, n in zip(dst.dimensions, dst.shape, strict=True))
+                    dst[index] = np.reshape(src.variables[name][...], slot)
+                for name in schema.small:
+                    small[name].append(np.asarray(src.variables[name][...]).reshape(-1))
+            raise_held()  # an interruption held during the write takes effect between points
+    dims = group_dims(cfg)
+    shape = tuple(coords.sizes[d] for d in dims)
+    per_point = xr.Dataset(
+        {n: (dims, np.concatenate(small[n]).reshape(shape), schema.var_attrs[n]) for n in schema.small},
+        coords=coords.coords,
+    )
+    per_point.to_netcdf(
+        target, mode="a", group=group.name or None, engine="netcdf4", encoding=netcdf_encoding(per_point)
+    )
+
+
+def _define(g, src, names: list[str], gdims: tuple[str, ...], group: Group) -> None:
+    """Create the large variables in group ``g`` as ``src`` (the first point file) stores them."""
+    for name in names:
+        v = src.variables[name]
+        dims = [d for d in v.dimensions if d not in group.values]  # the shape keys' dims are the group's
+        for d in dims:
+            if d not in g.dimensions:
+                g.createDimension(d, len(src.dimensions[d]))
+        attrs = {a: v.getncattr(a) for a in v.ncattrs()}
+        fill = attrs.pop("_FillValue", False)
+        sizes = [1 if d in gdims else len(src.dimensions[d]) for d in dims]
+        nbytes = math.prod(sizes) * v.dtype.itemsize
+        chunks = sizes if 0 < nbytes < _MAX_CHUNK_BYTES else None  # a point is a chunk
+        out = g.createVariable(name, v.dtype, dims, fill_value=fill, chunksizes=chunks)
+        out.setncatts(attrs)
+
+
+def _check(src, p: Point, schema: _Schema, reference: dict[str, np.ndarray]) -> None:
+    """A point file must have the first one's variables and coordinates (other than the grid's)."""
+    names = [n for n in src.variables if n in schema.var_attrs]
+    if sorted(names) != sorted(schema.names):
+        raise ValueError(f"{p.label}: its point file has other variables than the first point's")
+    for name, values in reference.items():
+        if name not in src.variables or not np.array_equal(src.variables[name][...], values):
+            raise ValueError(f"coordinate {name} differs between grid points ({p.label})")
+
+
+_MOMENTS = ("mean", "std", "excess_kurtosis")
+
+
+def _traction_moments(ds: xr.Dataset) -> dict[str, xr.DataArray]:
+    """The traction's mean, std and excess kurtosis over realizations and columns (stats.traction_moments)."""
+    from ..stats import traction_moments
+
+    m = traction_moments(ds)
+    out = {}
+    for name in _MOMENTS:
+        v = m[name]
+        out[f"traction_{name}"] = v.assign_attrs(long_name=f"{v.attrs['long_name']} over realizations and columns")
+    return out
+
+
+def collected(parts: list[xr.Dataset], cfg, names: list[str], into: str = "sweep.nc") -> xr.Dataset:
+    """The root of a tree: the variables whose dims and coordinates agree in every group, over the shape key.
+
+    ``parts`` are the groups' datasets (loaded), ``names`` their names.
+    """
+    (key,) = shape_keys(cfg)
+    gdims = set(grid_dims(cfg))
+    first = parts[0]
+    keep = []
+    for name in first.data_vars:
+        own = [d for d in first[name].dims if d not in gdims]
+        same = name not in STATIC
+        for ds in parts[1:]:
+            same = same and name in ds.data_vars and [d for d in ds[name].dims if d not in gdims] == own
+            for d in own if same else ():
+                same = ds.sizes[d] == first.sizes[d] and (
+                    d not in first.coords or np.array_equal(ds[d].values, first[d].values)
+                )
+                if not same:
+                    break
+        if same:
+            keep.append(name)
+    extra = []
+    if "traction" in first.data_vars and "traction" not in keep:  # its moments are shape-free
+        parts = [ds.assign(_traction_moments(ds)) for ds in parts]
+        first = parts[0]
+        extra = [f"traction_{m}" for m in _MOMENTS]
+    keep += extra
+    if keep:
+        dims = set().union(*(first[n].dims for n in keep))
+        subs = [ds[keep].drop_vars([c for c in ds[keep].coords if not set(ds[c].dims) <= dims]) for ds in parts]
+        axis = full_coords(cfg)[key]
+        root = xr.concat(subs, dim=axis, data_vars="all", coords="different", compat="equals", join="exact")
+        root = root.transpose(*grid_dims(cfg), ...).assign_coords({key: axis})
+        # C order: zarr 3 writes a transposed (F-ordered) array of strings in the wrong order
+        root = root.copy(data={n: np.ascontiguousarray(v.values) for n, v in root.data_vars.items()})
+    else:
+        root = xr.Dataset()
+    root.attrs = sweep_attrs(cfg, first.attrs, into=into)
+    root.attrs["sweep_groups"] = " ".join(names)
+    return root
+
+
+def write_combined(cfg, out_dir: str | Path, path: str | Path) -> Path:
+    """Combine the point files in ``out_dir`` into ``path`` (atomically, streaming).
+
+    Parameters
+    ----------
+    cfg : SweepConfig
+    out_dir : path
+        Folder of the finished point files ``point-<key>.nc``.
+    path : path
+        The combined file (``sweep.nc``): one dataset over the grid dims, or, with ``N`` in the
+        grid, a tree of one group per ``N`` and a root over ``N`` (see the module's docstring).
+
+    Returns
+    -------
+    Path of the combined file.
+    """
+    out_dir, path = Path(out_dir), Path(path)
+    gs = groups(cfg)
+    with atomic_write(path) as tmp:
+        for k, g in enumerate(gs):
+            _write_group(cfg, g, [out_dir / p.filename for p in g.points], tmp, "w" if k == 0 else "a")
+        if gs[0].name:
+            parts = []
+            for g in gs:
+                with xr.open_dataset(tmp, group=g.name, engine="netcdf4") as ds:
+                    parts.append(ds.load())
+            root = collected(parts, cfg, [g.name for g in gs])
+            root.to_netcdf(tmp, mode="a", engine="netcdf4", encoding=netcdf_encoding(root))
+    return path
+
+
+def open_sweep(path: str | Path) -> xr.Dataset | xr.DataTree:
+    """Open a combined sweep: a dataset, or a tree (``xarray.DataTree``) when the grid varies ``N``."""
+    with xr.open_dataset(path, engine="netcdf4") as root:
+        tree = "sweep_groups" in root.attrs
+    return xr.open_datatree(path, engine="netcdf4") if tree else xr.open_dataset(path, engine="netcdf4")

@@ -1,0 +1,264 @@
+"""A sweep written into one Zarr store, ``DIR/sweep.zarr``, a point at a time, by whoever ran it.
+
+Layout (``--format zarr``): the same dataset (or tree of ``N`` groups) as
+``sweep.nc``, with one more variable per group, ``point_done`` (int8 over the
+grid dims, 1 once the point's region is complete). Every variable over the grid
+dims is chunked so that a point is one chunk: concurrent writers (dask workers,
+two sweeps into one folder) write disjoint chunks and never the same one.
+
+- The template of a group (every variable at its full shape, data unwritten,
+  ``to_zarr(compute=False)``) is created from the first point of the group that
+  finishes, under a lock in ``DIR/.locks``, before any region of the group is
+  written; a marker file ``DIR/.locks/template-<group>.done`` says it is whole.
+- Each point is written into its region, then marked done. The template is
+  written with xarray (``to_zarr``), so the store is what xarray reads; the
+  regions are written with zarr's own API, array by array (xarray's
+  ``to_zarr(region=...)`` costs about 0.1 s per point in checks and metadata
+  reads; the values and their encoding are the same). A point counts as done only when ``point_done`` says so: a process
+  killed during the region write leaves the point to be rerun.
+- At the end the driver writes the tree's root (the variables collected over
+  ``N``) and consolidates the metadata, so ``xr.open_zarr`` reads one file to open.
+
+Needs the optional extra ``membrane_nb[zarr]`` (zarr and dask).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import shutil
+import threading
+import warnings
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from ..files import file_lock
+from .layout import STATIC, group_coords, group_dims, group_of, groups, region
+
+STORE = "sweep.zarr"
+DONE = "point_done"
+_DONE_ATTRS = {"units": "1", "long_name": "1 when the grid point's region is complete (resume marks)"}
+
+
+def require_zarr() -> None:
+    """Raise a one-line error when the optional extra is missing."""
+    from ..params import SceneError
+
+    for module in ("zarr", "dask.array"):
+        try:
+            __import__(module)
+        except ImportError:
+            raise SceneError(f"--format zarr: needs {module.split('.')[0]} (pip install 'membrane_nb[zarr]')") from None
+
+
+@contextlib.contextmanager
+def _quiet():
+    """zarr 3 warns that consolidated metadata is not in the v3 spec yet; xarray reads it."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="Consolidated metadata", category=UserWarning)
+        yield
+
+
+def _marker(out_dir: Path, group: str) -> Path:
+    return out_dir / ".locks" / f"template-{group or 'root'}.done"
+
+
+def is_sweep_store(path: Path) -> bool:
+    return (path / "zarr.json").is_file() or (path / ".zgroup").is_file()
+
+
+def _group_path(store: Path, group: str) -> Path:
+    return store / group if group else store
+
+
+def _template(cfg, group, point_ds: xr.Dataset) -> tuple[xr.Dataset, dict]:
+    """The group's dataset at full shape: dask arrays (not written) for the large variables."""
+    import dask.array as da
+
+    from .combine import sweep_attrs
+
+    coords = group_coords(cfg, group)
+    gdims = group_dims(cfg)
+    shape = tuple(coords.sizes[d] for d in gdims)
+    data_vars, encoding = {}, {}
+    for name, var in point_ds.data_vars.items():
+        if name in STATIC:
+            data_vars[name] = var.variable
+            continue
+        own = var.shape[len(gdims) :]
+        chunks = (1,) * len(gdims) + own
+        if var.dtype.kind in "OUS":
+            data = np.full(shape + own, "", dtype=object)
+        elif var.dtype.kind in "biu" and all(d in gdims for d in var.dims):
+            data = np.zeros(shape + own, dtype=var.dtype)
+        elif all(d in gdims for d in var.dims):
+            data = np.full(shape + own, np.nan, dtype=var.dtype)
+        else:
+            data = da.zeros(shape + own, chunks=chunks, dtype=var.dtype)
+        data_vars[name] = xr.Variable(var.dims, data, dict(var.attrs))
+        encoding[name] = {"chunks": chunks}
+    data_vars[DONE] = xr.Variable(gdims, np.zeros(shape, dtype=np.int8), _DONE_ATTRS)
+    encoding[DONE] = {"chunks": (1,) * len(gdims)}
+    run_coords = {n: c for n, c in point_ds.coords.items() if not set(c.dims) & set(gdims)}
+    ds = xr.Dataset(data_vars, coords={**run_coords, **coords.coords})
+    # labels as variable-length strings: zarr 3 has no specified fixed-width string type
+    ds = ds.assign_coords({n: c.astype(object) for n, c in ds.coords.items() if c.dtype.kind in "US"})
+    ds = ds.assign({n: v.astype(object) for n, v in ds.data_vars.items() if v.dtype.kind in "US"})
+    ds.attrs.update(sweep_attrs(cfg, point_ds.attrs, group.name, into=STORE))
+    ds.attrs.update(group.values)
+    return ds, encoding
+
+
+def write_point(cfg, point, point_ds: xr.Dataset, store: Path, out_dir: Path) -> None:
+    """Write one point's dataset into its region of ``store`` and mark it done (template first if needed)."""
+    group = group_of(cfg, point)
+    # the shape keys' dims are the group's; a dataset read from a point file keeps no netCDF encoding
+    point_ds = point_ds.squeeze(list(group.values), drop=True).drop_encoding()
+    marker = _marker(out_dir, group.name)
+    if not marker.exists():
+        _create_template(cfg, group, point_ds, store, out_dir, marker)
+    arrays = _writable(store, group.name, marker)
+    where = region(cfg, point)
+    puts = []
+    for name, var in point_ds.data_vars.items():
+        if name in STATIC:
+            continue
+        index = tuple(where.get(d, slice(None)) for d in var.dims)
+        values = var.values.astype(object) if var.dtype.kind in "US" else np.ascontiguousarray(var.values)
+        puts.append(arrays[name].async_array.setitem(index, values))
+
+    async def put_all():  # zarr's cost is per chunk write: about half when they run together
+        await asyncio.gather(*puts)
+
+    loop = _loop()
+    loop.run_until_complete(put_all())
+    done = np.ones((1,) * len(where), dtype=np.int8)
+    loop.run_until_complete(arrays[DONE].async_array.setitem(tuple(where.values()), done))  # last: complete
+
+
+_LOOPS = threading.local()
+
+
+def _loop() -> asyncio.AbstractEventLoop:
+    """This thread's event loop for zarr's writes (one per thread, kept: a new one costs milliseconds)."""
+    loop = getattr(_LOOPS, "loop", None)
+    if loop is None or loop.is_closed():
+        loop = _LOOPS.loop = asyncio.new_event_loop()
+    return loop
+
+
+# the arrays of zarr groups opened for writing in this process, keyed by store, group and template
+# marker (a template created again, by --force in another sweep, has a new marker and is opened again)
+_WRITABLE: dict[tuple, dict] = {}
+
+
+def _writable(store: Path, group: str, marker: Path) -> dict:
+    """The arrays of group ``group`` of ``store`` by name, opened once per process and template."""
+    import zarr
+
+    key = (str(store), group, marker.stat().st_mtime_ns)
+    if key not in _WRITABLE:
+        _WRITABLE.clear()
+        g = zarr.open_group(_group_path(store, group), mode="r+")
+        _WRITABLE[key] = dict(g.arrays())
+    return _WRITABLE[key]
+
+
+def _create_template(cfg, group, point_ds: xr.Dataset, store: Path, out_dir: Path, marker: Path) -> None:
+    """Create the group's template unless another process did while this one waited for the lock."""
+    with file_lock(out_dir / ".locks" / f"template-{group.name or 'root'}.lock"):
+        if marker.exists():
+            return
+        ds, encoding = _template(cfg, group, point_ds)
+        with _quiet():
+            ds.to_zarr(store, group=group.name or None, mode="w", compute=False, encoding=encoding, consolidated=False)
+        marker.touch()
+
+
+def is_done(cfg, point, store: Path, out_dir: Path) -> bool:
+    """True when ``point``'s region in ``store`` is complete and marked done."""
+    name = group_of(cfg, point).name
+    marker = _marker(out_dir, name)
+    if not marker.exists():
+        return False
+    try:
+        marks = _writable(store, name, marker)[DONE]
+        return bool(marks[tuple(s.start for s in region(cfg, point).values())])
+    except (OSError, KeyError, ValueError, FileNotFoundError):
+        return False
+
+
+def done(cfg, store: Path, out_dir: Path) -> set[str]:
+    """Keys of the points whose regions are complete in ``store`` (none when it has no template)."""
+    import zarr
+
+    keys = set()
+    for group in groups(cfg):
+        if not _marker(out_dir, group.name).exists():
+            continue
+        try:
+            g = zarr.open_group(_group_path(store, group.name), mode="r")
+            marks = np.asarray(g[DONE][...])
+        except (OSError, KeyError, ValueError, FileNotFoundError):
+            continue
+        for p in group.points:
+            idx = tuple(s.start for s in region(cfg, p).values())
+            if marks[idx]:
+                keys.add(p.key)
+    return keys
+
+
+def check_store(cfg, store: Path, out_dir: Path, force: bool) -> None:
+    """Refuse a store that holds another sweep (without ``force``); with ``force``, replace it.
+
+    A store is this sweep's when each group it has a template of has this sweep's grid
+    coordinates and only this sweep's point keys.
+    """
+    if not store.exists():
+        return
+    if not (store.is_dir() and (is_sweep_store(store) or not any(store.iterdir()))):
+        raise FileExistsError(f"{store}: exists and is not a Zarr store; remove it or use another folder")
+    keys = {p.key for g in groups(cfg) for p in g.points}
+    same = True
+    for g in groups(cfg):
+        if not _marker(out_dir, g.name).exists():
+            continue
+        try:
+            with xr.open_zarr(store, group=g.name or None, consolidated=False) as ds:
+                want = group_coords(cfg, g)
+                for c in want.coords:
+                    same = same and c in ds.coords and np.array_equal(ds[c].values, want[c].values)
+                stored = {str(k) for k in np.asarray(ds["point_key"].values).ravel() if str(k)}
+                same = same and stored <= keys
+        except (OSError, KeyError, ValueError, FileNotFoundError):
+            same = False
+    if same:
+        return
+    if not force:
+        raise FileExistsError(f"{store}: holds a different sweep (other grid points); pass --force to replace it")
+    shutil.rmtree(store)
+    for g in groups(cfg):
+        _marker(out_dir, g.name).unlink(missing_ok=True)
+
+
+def finish(cfg, store: Path) -> Path:
+    """Write the tree's root (variables collected over ``N``) and consolidate the store's metadata."""
+    import zarr
+
+    from .combine import collected
+
+    gs = groups(cfg)
+    with _quiet():
+        if gs[0].name:
+            parts = []
+            for g in gs:
+                with xr.open_zarr(store, group=g.name, consolidated=False) as ds:
+                    parts.append(ds.drop_vars(DONE).load())
+            root = collected(parts, cfg, [g.name for g in gs], into=STORE).drop_encoding()
+            root = root.assign_coords({n: c.astype(object) for n, c in root.coords.items() if c.dtype.kind in "US"})
+            root = root.assign({n: v.astype(object) for n, v in root.data_vars.items() if v.dtype.kind in "US"})
+            root.to_zarr(store, mode="a", consolidated=False)
+        zarr.consolidate_metadata(str(store))
+    return store
