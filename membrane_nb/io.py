@@ -150,12 +150,32 @@ def netcdf_encoding(ds: xr.Dataset) -> dict[str, dict]:
     return enc
 
 
+def _fits_netcdf3(ds: xr.Dataset) -> bool:
+    """True when every integer of ``ds`` (variables and attributes) fits netCDF-3's 32 bits."""
+    i32 = np.iinfo(np.int32)
+
+    def ok(value) -> bool:
+        a = np.asarray(value)
+        if a.dtype.kind == "u":
+            return a.size == 0 or int(a.max()) <= i32.max
+        if a.dtype.kind != "i" or a.size == 0:
+            return True
+        return i32.min <= int(a.min()) and int(a.max()) <= i32.max
+
+    attrs = [ds.attrs, *(v.attrs for v in ds.variables.values())]
+    if not all(ok(v) for a in attrs for v in a.values() if not isinstance(v, str)):
+        return False
+    return all(ok(v.values) for v in ds.variables.values() if v.dtype.kind in "iu")
+
+
 def write_netcdf(ds: xr.Dataset, path: str | Path, *, force: bool = True, classic: bool = False) -> Path:
     """Write ``ds`` to ``path`` atomically (see :func:`membrane_nb.files.atomic_write`).
 
     ``classic`` writes the netCDF-3 64-bit-offset format instead of netCDF-4 (HDF5): the same
     variables, attributes and values as xarray reads them, about twice as fast for files of
-    many small variables (a sweep's point files), without chunking or compression.
+    many small variables (a sweep's point files), without chunking or compression. A dataset
+    that netCDF-3 cannot hold (a 64-bit integer beyond 32 bits, in a variable or an attribute,
+    such as a seed >= 2**31) is written as netCDF-4 instead.
 
     Raises
     ------
@@ -166,7 +186,7 @@ def write_netcdf(ds: xr.Dataset, path: str | Path, *, force: bool = True, classi
     """
     path = check_output_file(path, force=force)
     with atomic_write(path) as tmp:
-        fmt = "NETCDF3_64BIT" if classic else "NETCDF4"
+        fmt = "NETCDF3_64BIT" if classic and _fits_netcdf3(ds) else "NETCDF4"
         ds.to_netcdf(tmp, engine="netcdf4", format=fmt, encoding=netcdf_encoding(ds))
     return path
 

@@ -126,3 +126,39 @@ def test_sweep_notebook_runs_on_the_tutorial_grid(tutorial_dir, tmp_path, monkey
     assert "skipping" not in out.getvalue(), out.getvalue()
     assert (tmp_path / "sweep_Phi.png").stat().st_size > 1000
     assert (tmp_path / "sweep_traction_kurtosis.png").stat().st_size > 1000
+
+
+FINITE_SIZE = ROOT / "docs" / "examples" / "finite_size.py"
+
+
+def test_finite_size_example_fits_the_slope_at_every_n(tmp_path, monkeypatch):
+    # sweeps/finite-size.yaml, scaled down: 3 small N, 2 realizations, t = 60
+    cfg = yaml.safe_load((ROOT / "sweeps" / "finite-size.yaml").read_text())
+    cfg["set"].update({"run.t_end": 60, "run.realizations": 2, "observe.row_velocity.times": [60]})
+    cfg["grid"] = {"N": [8, 12, 16]}
+    sweep = tmp_path / "fs.yaml"
+    sweep.write_text(yaml.safe_dump(cfg))
+    assert cli_main(["sweep", str(sweep), "-o", str(tmp_path / "fs"), "--no-progress"]) == 0
+    monkeypatch.setenv("MEMBRANE_NB_FIGURES", str(tmp_path))
+    monkeypatch.setattr("sys.argv", ["finite_size.py", str(tmp_path / "fs" / "sweep.nc")])
+    out = io.StringIO()
+    try:
+        with redirect_stdout(out):
+            runpy.run_path(str(FINITE_SIZE), run_name="__main__")
+    finally:
+        plt.close("all")
+    text = out.getvalue()
+    rows = [line.split() for line in text.splitlines() if re.match(r"^\s+(8|12|16)\s", line)]
+    assert [int(r[0]) for r in rows] == [8, 12, 16], text
+    # the slopes the script prints are those of the root's Phi(t), fitted here independently
+    with xr.open_datatree(tmp_path / "fs" / "sweep.nc") as tree:
+        import numpy as np
+
+        Phi = tree.to_dataset()["order_parameter"].mean("realization")
+        t = Phi["t_order_parameter"].values
+        for r in rows:
+            y = Phi.sel(N=int(r[0])).values
+            ok = (t > 0) & (y > 0)
+            s = np.sqrt(t[ok])
+            assert float(r[1]) == pytest.approx((s * y[ok]).sum() / (s * s).sum(), abs=1e-5)
+    assert (tmp_path / "finite_size.png").stat().st_size > 1000

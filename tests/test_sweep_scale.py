@@ -36,6 +36,9 @@ def _same(a: xr.Dataset, b: xr.Dataset, attrs: bool = True) -> None:
         if attrs:
             assert a[name].attrs == b[name].attrs, name
         assert a[name].dims == b[name].dims, name
+        # integers are int32 in netCDF (CF-1.8 has no 64-bit integer) and int64 in Zarr
+        kinds = {a[name].dtype.kind, b[name].dtype.kind}
+        assert len(kinds) == 1 or kinds <= {"O", "U", "T"}, (name, a[name].dtype, b[name].dtype)
 
 
 @pytest.fixture(scope="module")
@@ -78,6 +81,13 @@ def test_the_combined_file_does_not_depend_on_the_order_points_finish(tiny, tmp_
     for i in order:
         assert run_point(cfg, pts[i], str(out))["status"] == "ran"
     path = run_sweep(cfg, out, progress=False)  # every point is there: only the combine runs
+    zout = tmp_path / "shuffled-zarr"
+    zout.mkdir()
+    for i in order[::-1]:
+        assert run_point(cfg, pts[i], str(zout), store=str(zout / "sweep.zarr"))["status"] == "ran"
+    zpath = run_sweep(cfg, zout, progress=False, fmt="zarr")
+    with xr.open_zarr(zpath) as z, xr.open_dataset(tmp / "nc" / "sweep.nc") as b:
+        _same(z.load(), b.load())
     with xr.open_dataset(path) as a, xr.open_dataset(tmp / "nc" / "sweep.nc") as b:
         _same(a.load(), b.load())
         # and each grid cell holds the point that was run for it (read from its own file)
@@ -88,7 +98,7 @@ def test_the_combined_file_does_not_depend_on_the_order_points_finish(tiny, tmp_
                 assert str(cell.point_key.item()) == p.key
 
 
-# a point of 33.6 MB: N = 128, 16 realizations, 8 snapshots of positions and velocities (float64)
+# a point of 33.6 MB: N = 128, 16 realizations, 4 snapshots of positions and velocities (float64)
 BIG = {
     "scene": "demo",
     "set": {
@@ -96,11 +106,11 @@ BIG = {
         "run.t_end": 0.8,
         "run.dt": 0.05,
         "run.realizations": 16,
-        "observe.snapshot.times": [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8],
+        "observe.snapshot.times": [0.2, 0.4, 0.6, 0.8],
         "observe.row_velocity.times": [0.8],
         "observe.order_parameter.every": 0.4,
     },
-    "grid": {"xi": [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]},
+    "grid": {"xi": [1.0, 2.0, 3.0, 4.0, 5.0]},
 }
 
 _PEAK = """
@@ -115,7 +125,7 @@ print(json.dumps([base, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss]))
 
 
 def test_the_combine_holds_about_one_point_in_memory(tmp_path):
-    # 6 points of 34 MB: holding them all (the combine before it streamed) would be 200 MB and more
+    # 5 points of 34 MB: holding them all (as the combine did before it streamed) would be 170 MB and more
     cfg = load_sweep(_write(tmp_path, BIG, "big.yaml"))
     run_sweep(cfg, tmp_path / "out", progress=False)
     one = max(f.stat().st_size for f in (tmp_path / "out").glob("point-*.nc"))
@@ -130,7 +140,8 @@ def test_the_combine_holds_about_one_point_in_memory(tmp_path):
     assert (peak - base) * 1024 < 2 * one, (peak - base) * 1024 / one
     with xr.open_dataset(tmp_path / "again.nc") as a, xr.open_dataset(tmp_path / "out" / "sweep.nc") as b:
         xr.testing.assert_identical(a.load(), b.load())
-        assert a.velocity.encoding["chunksizes"] == (1, 16, 8, 128 * 128, 2)  # a point is a chunk
+        # a point in chunks of 8 MiB along realization: 8 realizations of 4 x 16384 x 2 float64
+        assert a.velocity.encoding["chunksizes"] == (1, 8, 4, 128 * 128, 2)
 
 
 def test_zarr_store_equals_the_netcdf_sweep_is_chunked_by_point_and_reads_lazily(tiny):
@@ -169,7 +180,7 @@ def test_zarr_resume_runs_only_points_not_marked_done_and_ends_equal(tiny, tmp_p
     def dies_on_the_fifth(cfg_, point, ds, store, out_dir):
         calls.append(point.key)
         if len(calls) == 5:  # the region is written, the mark is not: as a kill between the two
-            arrays = zs._writable(store, "", zs._marker(out_dir, ""))
+            arrays = zs._writable(store, "", zs._marker(out_dir, "")).arrays
             real(cfg_, point, ds, store, out_dir)
             arrays[zs.DONE][tuple(s.start for s in zs.region(cfg_, point).values())] = 0
             raise KeyboardInterrupt
@@ -283,11 +294,22 @@ def test_n_in_the_grid_gives_a_tree_of_ordinary_sweeps_and_a_root_over_n(tmp_pat
     assert "traction" not in root and "row_velocity" not in root  # their shapes change with N
     assert root.N.values.tolist() == [6, 8] and root.N.attrs["long_name"]
     assert root.order_parameter.dims[:2] == ("xi", "N")
-    # the same tree in Zarr
-    zpath = run_sweep(cfg, tmp_path / "tree", progress=False, fmt="zarr")
+    # the same tree in Zarr, computed afresh
+    zpath = run_sweep(cfg, tmp_path / "ztree", progress=False, fmt="zarr")
     ztree = xr.open_datatree(zpath, engine="zarr")
     for g in ("/", "/N6", "/N8"):
         _same(ztree[g].to_dataset(inherit=False).load(), tree[g].to_dataset(inherit=False).load())
+    # N alone: groups without grid dims, in both formats
+    only = dict(FINITE, set={**FINITE["set"], "model.xi": 2.0}, grid={"N": [6, 8]})
+    cfg1 = load_sweep(_write(tmp_path, only, "only.yaml"))
+    nc1 = xr.open_datatree(run_sweep(cfg1, tmp_path / "only-nc", progress=False))
+    z1 = xr.open_datatree(run_sweep(cfg1, tmp_path / "only-z", progress=False, fmt="zarr"), engine="zarr")
+    for n in (6, 8):
+        g = nc1[f"N{n}"].to_dataset(inherit=False).load()
+        assert g.order_parameter.dims == ("realization", "t_order_parameter")
+        np.testing.assert_array_equal(g.order_parameter.values, tree[f"N{n}"].order_parameter.sel(xi=2.0).values)
+    for g in ("/", "/N6", "/N8"):
+        _same(z1[g].to_dataset(inherit=False).load(), nc1[g].to_dataset(inherit=False).load())
 
 
 # -- faults and progress -----------------------------------------------------------------------------
@@ -362,6 +384,10 @@ def test_a_diverging_point_does_not_stop_the_others_and_the_bar_counts_it(tmp_pa
     assert "failed=1" in err and "1/2" in err, err  # the bar: one point done, one failed
     assert len(list((tmp_path / "out").glob("point-*.nc"))) == 1  # the point after the diverged one ran
     assert not (tmp_path / "out" / "sweep.nc").exists()
+    # a divergence is the point's result, not a fault: returned, so that dask does not retry it
+    cfg = load_sweep(sweep)
+    info = run_point(cfg, points(cfg)[0], str(tmp_path / "out"))
+    assert info["status"] == "diverged" and "diverged" in info["note"]
 
 
 def test_a_sweep_on_workers_prints_where_the_dashboard_is(tmp_path):
@@ -376,3 +402,79 @@ def test_a_sweep_on_workers_prints_where_the_dashboard_is(tmp_path):
     assert r.returncode == 0, r.stderr
     lines = [line for line in (r.stdout + r.stderr).splitlines() if line.startswith("dask dashboard:")]
     assert len(lines) == 1 and ("http" in lines[0] or "pip install bokeh" in lines[0]), r.stdout + r.stderr
+
+
+def test_point_files_of_a_sweep_over_other_keys_are_relabelled_not_recomputed(tiny, tmp_path):
+    # the same scenes, gridded over xi alone (the other keys at TINY's first values): the point keys
+    # are the same, the labels differ
+    cfg, tmp = tiny
+    sub = dict(TINY, set={**TINY["set"], "model.sigma": 0.1, "model.kappa": [0.5, 0.5], "model.epsilon": 0.0})
+    sub["grid"] = {"xi": [2.0, 5.0]}
+    sub_cfg = load_sweep(_write(tmp_path, sub, "sub.yaml"))
+    out = tmp_path / "shared"
+    run_sweep(sub_cfg, out, progress=False)
+    shared = {p.key for p in points(sub_cfg)} & {p.key for p in points(cfg)}
+    assert len(shared) == 2
+    statuses = {}
+    real = run_point
+
+    def recording(cfg_, point, *args, **kwargs):
+        info = real(cfg_, point, *args, **kwargs)
+        statuses[point.key] = info["status"]
+        return info
+
+    import membrane_nb.sweep.driver as driver
+
+    driver.run_point, saved = recording, driver.run_point
+    try:
+        path = run_sweep(cfg, out, progress=False, force=True)
+        assert {statuses[k] for k in shared} == {"relabelled"}
+        assert sum(v == "ran" for v in statuses.values()) == len(points(cfg)) - 2
+        # into Zarr from the same folder: every point file is copied into the store, none is run
+        statuses.clear()
+        zpath = run_sweep(cfg, out, progress=False, fmt="zarr")
+        assert set(statuses.values()) == {"copied"}
+    finally:
+        driver.run_point = saved
+    with xr.open_dataset(path) as a, xr.open_dataset(tmp / "nc" / "sweep.nc") as b:
+        _same(a.load(), b.load())
+    with xr.open_zarr(zpath) as z, xr.open_dataset(tmp / "nc" / "sweep.nc") as b:
+        _same(z.load(), b.load())
+
+
+def test_a_seed_beyond_32_bits_writes_netcdf4_point_files(tmp_path):
+    import netCDF4
+
+    big = dict(TINY, set={**TINY["set"], "run.seed": 3_000_000_000}, grid={"xi": [2.0, 5.0]})
+    cfg = load_sweep(_write(tmp_path, big, "seed.yaml"))
+    path = run_sweep(cfg, tmp_path / "o", progress=False)
+    for p in points(cfg):
+        with netCDF4.Dataset(tmp_path / "o" / p.filename) as nc:
+            assert nc.data_model == "NETCDF4" and int(nc.getncattr("seed")) == 3_000_000_000
+    small = dict(big, set={**big["set"], "run.seed": 7})
+    with netCDF4.Dataset(next((tmp_path / "o").glob("point-*.nc"))) as nc:
+        assert nc.data_model == "NETCDF4"
+    cfg7 = load_sweep(_write(tmp_path, small, "seed7.yaml"))
+    run_sweep(cfg7, tmp_path / "o7", progress=False)
+    with netCDF4.Dataset(next((tmp_path / "o7").glob("point-*.nc"))) as nc:
+        assert nc.data_model == "NETCDF3_64BIT_OFFSET"
+    with xr.open_dataset(path) as ds:
+        assert ds.attrs["seed"] == 3_000_000_000
+
+
+def test_zarr_store_removed_by_hand_and_a_sweep_from_a_running_event_loop(tmp_path):
+    import asyncio
+    import shutil
+
+    small = dict(TINY, grid={"xi": [2.0, 5.0]})
+    cfg = load_sweep(_write(tmp_path, small, "s.yaml"))
+    ref = xr.open_dataset(run_sweep(cfg, tmp_path / "nc", progress=False)).load()
+    path = run_sweep(cfg, tmp_path / "z", progress=False, fmt="zarr")
+    shutil.rmtree(path)  # its template markers in .locks stay behind
+
+    async def in_a_notebook():  # a running loop in this thread, as in Jupyter
+        return run_sweep(cfg, tmp_path / "z", progress=False, fmt="zarr")
+
+    path = asyncio.run(in_a_notebook())
+    with xr.open_zarr(path) as z:
+        _same(z.load(), ref)

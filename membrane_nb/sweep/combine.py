@@ -19,6 +19,8 @@ variables whose dims and coordinates are the same in every group.
 
 from __future__ import annotations
 
+import contextlib
+import itertools
 import math
 from pathlib import Path
 
@@ -29,7 +31,18 @@ import yaml
 from ..files import atomic_write, raise_held
 from ..io import netcdf_encoding
 from .grid import Point
-from .layout import STATIC, Group, full_coords, grid_dims, group_coords, group_dims, groups, region, shape_keys
+from .layout import (
+    STATIC,
+    Group,
+    full_coords,
+    grid_dims,
+    group_coords,
+    group_dims,
+    groups,
+    point_coords,
+    region,
+    shape_keys,
+)
 
 # point-file attributes that are the same at every grid point and describe the whole sweep
 _KEPT_ATTRS = (
@@ -49,7 +62,9 @@ _KEPT_ATTRS = (
     "velocity_correlation_note",
     "order_parameter_zero_below",
 )
-_MAX_CHUNK_BYTES = 2**31  # HDF5 chunks must stay below 4 GiB; a point larger than this is chunked by netCDF
+# a point's variable is copied (and chunked) in pieces of at most this many bytes along its first own dim:
+# a netCDF4 write holds a few copies of what it writes, so pieces keep the combine's memory small
+PIECE_BYTES = 8 * 2**20
 
 
 def sweep_attrs(cfg, first: dict, group: str = "", into: str = "sweep.nc") -> dict:
@@ -115,7 +130,7 @@ def _write_group(cfg, group: Group, files: list[Path], target: Path, mode: str) 
     layout.attrs.update(group.values)
     layout.to_netcdf(target, mode=mode, group=group.name or None, engine="netcdf4", encoding=netcdf_encoding(layout))
     small: dict[str, list] = {n: [] for n in schema.small}
-    with netCDF4.Dataset(target, "a") as nc:
+    with _no_chunk_cache(), netCDF4.Dataset(target, "a") as nc:
         g = nc.groups[group.name] if group.name else nc
         g.set_auto_maskandscale(False)
         reference: dict[str, np.ndarray] = {}
@@ -125,13 +140,10 @@ def _write_group(cfg, group: Group, files: list[Path], target: Path, mode: str) 
                 if k == 0:
                     _define(g, src, schema.streamed, gdims, group)
                     reference = {n: src.variables[n][...] for n in schema.coords}
-                _check(src, p, schema, reference)
+                _check(src, p, schema, reference, point_coords(cfg, p))
                 where = region(cfg, p)
                 for name in schema.streamed:
-                    dst = g.variables[name]
-                    index = tuple(where.get(d, slice(None)) for d in dst.dimensions)
-                    slot = tuple(1 if d in where else n for d, n in zip(dst.dimensions, dst.shape, strict=True))
-                    dst[index] = np.reshape(src.variables[name][...], slot)
+                    _copy(src.variables[name], g.variables[name], where, gdims)
                 for name in schema.small:
                     small[name].append(np.asarray(src.variables[name][...]).reshape(-1))
             raise_held()  # an interruption held during the write takes effect between points
@@ -146,8 +158,44 @@ def _write_group(cfg, group: Group, files: list[Path], target: Path, mode: str) 
     )
 
 
+@contextlib.contextmanager
+def _no_chunk_cache():
+    """Open netCDF-4 files without HDF5's chunk cache while the block runs.
+
+    Whole chunks are written, so the cache only holds memory: measured, with netCDF's default
+    cache the combine of 67 MB points peaked 145 MB above its start, without it 8 MB.
+    """
+    import netCDF4
+
+    old = netCDF4.get_chunk_cache()
+    netCDF4.set_chunk_cache(size=0, nelems=0)
+    try:
+        yield
+    finally:
+        netCDF4.set_chunk_cache(*old)
+
+
+def _piece(shape: tuple[int, ...], itemsize: int) -> tuple[int, ...]:
+    """The block of a variable's own dims (``shape``) that one piece (and chunk) covers.
+
+    The trailing dims are kept whole, and the leading ones cut, so that a piece holds at most
+    :data:`PIECE_BYTES` (or one element of the leading dims, when a trailing slab is larger).
+    """
+    block = list(shape)
+    for i in range(len(block)):
+        rest = math.prod(block[i + 1 :]) * itemsize
+        block[i] = max(1, min(shape[i], PIECE_BYTES // max(rest, 1)))
+        if math.prod(block[i:]) * itemsize <= PIECE_BYTES or rest <= PIECE_BYTES:
+            break
+    return tuple(block)
+
+
 def _define(g, src, names: list[str], gdims: tuple[str, ...], group: Group) -> None:
-    """Create the large variables in group ``g`` as ``src`` (the first point file) stores them."""
+    """Create the large variables in group ``g`` as ``src`` (the first point file) stores them.
+
+    A chunk is one point's variable, or a piece of it along its first own dim when that is
+    larger than :data:`PIECE_BYTES`.
+    """
     for name in names:
         v = src.variables[name]
         dims = [d for d in v.dimensions if d not in group.values]  # the shape keys' dims are the group's
@@ -156,18 +204,43 @@ def _define(g, src, names: list[str], gdims: tuple[str, ...], group: Group) -> N
                 g.createDimension(d, len(src.dimensions[d]))
         attrs = {a: v.getncattr(a) for a in v.ncattrs()}
         fill = attrs.pop("_FillValue", False)
-        sizes = [1 if d in gdims else len(src.dimensions[d]) for d in dims]
-        nbytes = math.prod(sizes) * v.dtype.itemsize
-        chunks = sizes if 0 < nbytes < _MAX_CHUNK_BYTES else None  # a point is a chunk
+        own = tuple(len(src.dimensions[d]) for d in dims if d not in gdims)
+        chunks = None  # a variable with an empty dim: netCDF's choice
+        if all(own):
+            block = iter(_piece(own, v.dtype.itemsize))
+            chunks = [1 if d in gdims else next(block) for d in dims]
         out = g.createVariable(name, v.dtype, dims, fill_value=fill, chunksizes=chunks)
         out.setncatts(attrs)
 
 
-def _check(src, p: Point, schema: _Schema, reference: dict[str, np.ndarray]) -> None:
-    """A point file must have the first one's variables and coordinates (other than the grid's)."""
+def _copy(src, dst, where: dict[str, slice], gdims: tuple[str, ...]) -> None:
+    """Copy one point's variable from its file into its region of ``dst``, a piece at a time."""
+    own = [d for d in dst.dimensions if d not in gdims]
+    sizes = {d: n for d, n in zip(dst.dimensions, dst.shape, strict=True)}
+    if not all(sizes[d] for d in own):
+        return  # nothing to copy
+    block = dict(zip(own, _piece(tuple(sizes[d] for d in own), dst.dtype.itemsize), strict=True))
+    starts = [range(0, sizes[d], block[d]) for d in own]
+    for corner in itertools.product(*starts):
+        piece = {d: slice(c, min(sizes[d], c + block[d])) for d, c in zip(own, corner, strict=True)}
+        s_index = tuple(piece.get(d, slice(None)) for d in src.dimensions)  # its grid dims have length 1
+        d_index = tuple(piece[d] if d in piece else where.get(d, slice(None)) for d in dst.dimensions)
+        slot = tuple(piece[d].stop - piece[d].start if d in piece else 1 for d in dst.dimensions)
+        dst[d_index] = np.reshape(src[s_index], slot)
+
+
+def _check(src, p: Point, schema: _Schema, reference: dict[str, np.ndarray], coords: dict) -> None:
+    """A point file must have the first one's variables and coordinates, and its own grid labels."""
     names = [n for n in src.variables if n in schema.var_attrs]
     if sorted(names) != sorted(schema.names):
         raise ValueError(f"{p.label}: its point file has other variables than the first point's")
+    dims = tuple(dict.fromkeys(dim for dim, _, _ in coords.values()))
+    labelled = src.variables["dt"].dimensions == dims and all(  # (point_key has a string-length dim too)
+        name in src.variables and np.array_equal(src.variables[name][...], values)
+        for name, (_, values, _) in coords.items()
+    )
+    if not labelled:  # another sweep sharing the folder relabelled it meanwhile
+        raise ValueError(f"{p.label}: its point file is labelled for another grid; run the sweep again to relabel it")
     for name, values in reference.items():
         if name not in src.variables or not np.array_equal(src.variables[name][...], values):
             raise ValueError(f"coordinate {name} differs between grid points ({p.label})")
@@ -191,7 +264,8 @@ def _traction_moments(ds: xr.Dataset) -> dict[str, xr.DataArray]:
 def collected(parts: list[xr.Dataset], cfg, names: list[str], into: str = "sweep.nc") -> xr.Dataset:
     """The root of a tree: the variables whose dims and coordinates agree in every group, over the shape key.
 
-    ``parts`` are the groups' datasets (loaded), ``names`` their names.
+    ``parts`` are the groups' datasets (opened lazily: only the kept variables are read),
+    ``names`` their names.
     """
     (key,) = shape_keys(cfg)
     gdims = set(grid_dims(cfg))
@@ -223,7 +297,7 @@ def collected(parts: list[xr.Dataset], cfg, names: list[str], into: str = "sweep
         root = xr.concat(subs, dim=axis, data_vars="all", coords="different", compat="equals", join="exact")
         root = root.transpose(*grid_dims(cfg), ...).assign_coords({key: axis})
         # C order: zarr 3 writes a transposed (F-ordered) array of strings in the wrong order
-        root = root.copy(data={n: np.ascontiguousarray(v.values) for n, v in root.data_vars.items()})
+        root = root.copy(data={n: np.require(v.values, requirements="C") for n, v in root.data_vars.items()})
     else:
         root = xr.Dataset()
     root.attrs = sweep_attrs(cfg, first.attrs, into=into)
@@ -253,11 +327,12 @@ def write_combined(cfg, out_dir: str | Path, path: str | Path) -> Path:
         for k, g in enumerate(gs):
             _write_group(cfg, g, [out_dir / p.filename for p in g.points], tmp, "w" if k == 0 else "a")
         if gs[0].name:
-            parts = []
-            for g in gs:
-                with xr.open_dataset(tmp, group=g.name, engine="netcdf4") as ds:
-                    parts.append(ds.load())
-            root = collected(parts, cfg, [g.name for g in gs])
+            parts = [xr.open_dataset(tmp, group=g.name, engine="netcdf4") for g in gs]
+            try:  # only what the root keeps is read
+                root = collected(parts, cfg, [g.name for g in gs]).load()
+            finally:
+                for ds in parts:
+                    ds.close()
             root.to_netcdf(tmp, mode="a", engine="netcdf4", encoding=netcdf_encoding(root))
     return path
 

@@ -28,7 +28,7 @@ from . import zarrstore
 from .combine import write_combined
 from .config import SweepConfig
 from .grid import Point, points
-from .layout import point_coords, point_dataset
+from .layout import labelled_as, point_coords, point_dataset, relabel
 
 SWEEP_FILE = "sweep.nc"
 LOCK_FILE = ".sweep.lock"  # held while sweep.nc is checked and written
@@ -36,12 +36,13 @@ LOCK_DIR = ".locks"  # one lock file per point, held while the point runs
 CONNECT_TIMEOUT_S = 10
 
 
-def _complete(path: Path, key: str) -> bool:
+def _complete(path: Path, key: str, coords: dict | None = None) -> bool:
+    """True when ``path`` is a finished point file of ``key`` (labelled with ``coords``, if given)."""
     if not path.exists():
         return False
     try:
         with xr.open_dataset(path, engine="netcdf4") as ds:
-            return ds.attrs.get("point_key") == key
+            return ds.attrs.get("point_key") == key and (coords is None or labelled_as(ds, coords))
     except (OSError, ValueError, RuntimeError):
         return False
 
@@ -116,7 +117,9 @@ def run_point(
     Returns
     -------
     dict with ``key``, ``status`` (``"ran"``, ``"exists"``, ``"copied"`` (from its point
-    file into the store) or, without ``wait``, ``"busy"``), ``wall_seconds`` and
+    file into the store), ``"relabelled"`` (a point file written by a sweep over other grid keys,
+    rewritten with this sweep's coordinates), ``"diverged"`` (``note`` says how) or, without
+    ``wait``, ``"busy"``), ``wall_seconds`` and
     ``bond_updates_per_second`` (NaN unless the point ran here), ``resumed_from_step`` (0
     unless a check-point was resumed from) and ``note`` (why a check-point was not used, or
     empty).
@@ -140,10 +143,18 @@ def run_point(
             return {"key": key, "status": "exists", **idle}
         if _complete(path, key):
             discard(ckpt, tidy=False)  # left by a process killed between writing the point and removing it
-            if store is None:
+            if store is None and _complete(path, key, coords):
                 return {"key": key, "status": "exists", **idle}
             with xr.open_dataset(path, engine="netcdf4") as ds:
-                zarrstore.write_point(cfg, point, ds.load(), Path(store), out)
+                ds = ds.load()
+            if not labelled_as(ds, coords):  # written by a sweep over other grid keys: the same result
+                ds = relabel(ds, coords)
+                if store is None:
+                    with _local_locks():
+                        write_netcdf(ds, path, force=True, classic=True)
+                    return {"key": key, "status": "relabelled", **idle}
+            with _local_locks():
+                zarrstore.write_point(cfg, point, ds, Path(store), out)
             return {"key": key, "status": "copied", **idle}
         t0 = time.perf_counter()
         scene = load_scene(point.raw)
@@ -168,11 +179,14 @@ def run_point(
         }
         note = ""
         try:
-            result, wall = execute(scene, **run)
-        except CheckpointError as exc:
-            note = f"{exc}; removed, the point ran from t = 0"
-            discard(ckpt, tidy=False)
-            result, wall = execute(scene, **run)
+            try:
+                result, wall = execute(scene, **run)
+            except CheckpointError as exc:
+                note = f"{exc}; removed, the point ran from t = 0"
+                discard(ckpt, tidy=False)
+                result, wall = execute(scene, **run)
+        except DivergenceError as exc:  # a result, not a fault: dask must not retry it
+            return {"key": key, **idle, "status": "diverged", "note": str(exc)}
     return {
         "key": key,
         "status": "ran",
@@ -378,7 +392,7 @@ def _pending(out_dir: Path, pts: list[Point], cfg: SweepConfig, store: Path | No
         (out_dir / LOCK_DIR).mkdir(exist_ok=True)
         done = zarrstore.done(cfg, store, out_dir)
         return [p for p in pts if p.key not in done]
-    return [p for p in pts if not _complete(out_dir / p.filename, p.key)]
+    return [p for p in pts if not _complete(out_dir / p.filename, p.key, point_coords(cfg, p))]
 
 
 def _report(p: Point, info: dict, bar: _Progress) -> None:
@@ -392,18 +406,23 @@ def _report(p: Point, info: dict, bar: _Progress) -> None:
 def _run_serial(pending: list[Point], *, cfg, out_dir: Path, bar, failures, ckpt, store, wait: bool) -> list[Point]:
     busy = []
     for p in pending:
-        try:
-            info = run_point(cfg, p, str(out_dir), wait, ckpt, None if store is None else str(store))
-        except DivergenceError as exc:
-            failures.append((p, exc))
-            bar.fail()
-            continue
-        _report(p, info, bar)
-        if info["status"] == "busy":
+        info = run_point(cfg, p, str(out_dir), wait, ckpt, None if store is None else str(store))
+        if _account(p, info, bar, failures):
             busy.append(p)
-        else:
-            bar.done()
     return busy
+
+
+def _account(p: Point, info: dict, bar: _Progress, failures: list) -> bool:
+    """Report a point's outcome on the bar; True when another process holds it (run it later)."""
+    if info["status"] == "diverged":
+        failures.append((p, DivergenceError(info["note"])))
+        bar.fail()
+        return False
+    _report(p, info, bar)
+    if info["status"] == "busy":
+        return True
+    bar.done()
+    return False
 
 
 def _connect(scheduler: str):
@@ -479,17 +498,8 @@ def _run_dask(
             busy = []
             for fut in as_completed(futures):
                 p = futures[fut]
-                try:
-                    info = fut.result()
-                except DivergenceError as exc:
-                    failures.append((p, exc))
-                    bar.fail()
-                    continue
-                _report(p, info, bar)
-                if info["status"] == "busy":
+                if _account(p, fut.result(), bar, failures):
                     busy.append(p)
-                else:
-                    bar.done()
             todo, wait = busy, True
         failed = False
     finally:

@@ -25,6 +25,16 @@ from ..observables import unit_attrs
 from ..params import ModelParams
 from .grid import Grid, Point, points
 
+# the variables over the grid dims that point_dataset adds to a run's dataset
+PER_POINT = (
+    "point_key",
+    "dt",
+    "integrator",
+    "dt_auto",
+    "timing_wall_seconds",
+    "timing_kernel_seconds",
+    "timing_bond_updates_per_second",
+)
 # model keys that change array shapes: a grid over one of them is a tree of groups
 SHAPE_KEYS = ("N",)
 # variables that are the same at every grid point of a group (the bond table) are stored once
@@ -205,3 +215,26 @@ def point_dataset(run: xr.Dataset, coords: dict, key: str, wall_seconds: float) 
     ds.attrs["point_key"] = key
     ds.attrs["point_wall_seconds"] = float(wall_seconds)
     return ds
+
+
+def labelled_as(ds: xr.Dataset, coords: dict) -> bool:
+    """True when the point dataset ``ds`` carries exactly the grid coordinates ``coords``.
+
+    A point's key depends on its scene only, so a point file written by a sweep over other grid
+    keys (sharing the folder) is the same result under other labels.
+    """
+    dims = tuple(dict.fromkeys(dim for dim, _, _ in coords.values()))
+    if "point_key" not in ds or ds["point_key"].dims != dims:
+        return False
+    return all(
+        name in ds.coords and ds[name].dims == (dim,) and np.array_equal(ds[name].values, values)
+        for name, (dim, values, _) in coords.items()
+    )
+
+
+def relabel(ds: xr.Dataset, coords: dict) -> xr.Dataset:
+    """A point dataset labelled for another grid, with the grid coordinates ``coords`` instead."""
+    old = list(ds["point_key"].dims)
+    run = ds.drop_vars([v for v in PER_POINT if v in ds])
+    run = run.drop_vars([c for c in run.coords if set(run[c].dims) & set(old)]).squeeze(old)
+    return point_dataset(run, coords, ds.attrs["point_key"], float(ds.attrs["point_wall_seconds"]))

@@ -108,6 +108,7 @@ def _template(cfg, group, point_ds: xr.Dataset) -> tuple[xr.Dataset, dict]:
     ds = ds.assign({n: v.astype(object) for n, v in ds.data_vars.items() if v.dtype.kind in "US"})
     ds.attrs.update(sweep_attrs(cfg, point_ds.attrs, group.name, into=STORE))
     ds.attrs.update(group.values)
+    ds.attrs["sweep_points_sha256"] = fingerprint(cfg)
     return ds, encoding
 
 
@@ -119,23 +120,41 @@ def write_point(cfg, point, point_ds: xr.Dataset, store: Path, out_dir: Path) ->
     marker = _marker(out_dir, group.name)
     if not marker.exists():
         _create_template(cfg, group, point_ds, store, out_dir, marker)
-    arrays = _writable(store, group.name, marker)
+    target = _writable(store, group.name, marker)
+    gdims = set(group_coords(cfg, group).dims)
+    for name, c in point_ds.coords.items():  # as the netCDF combine checks: the same coordinates everywhere
+        if not set(c.dims) & gdims and not _equal(c.values, target.coordinate(name)):
+            raise ValueError(f"{point.label}: coordinate {name} differs from the store's")
     where = region(cfg, point)
     puts = []
     for name, var in point_ds.data_vars.items():
         if name in STATIC:
             continue
-        index = tuple(where.get(d, slice(None)) for d in var.dims)
-        values = var.values.astype(object) if var.dtype.kind in "US" else np.ascontiguousarray(var.values)
-        puts.append(arrays[name].async_array.setitem(index, values))
+        index = tuple(where.get(d, slice(None)) for d in var.dims) or ...  # a 0-d variable: ...
+        values = var.values.astype(object) if var.dtype.kind in "US" else np.require(var.values, requirements="C")
+        puts.append((target.arrays[name], index, values))
+    done = (target.arrays[DONE], tuple(where.values()) or ..., np.ones((1,) * len(where), dtype=np.int8))
+    try:
+        asyncio.get_running_loop()
+    except RuntimeError:  # no event loop in this thread: write the chunks together
+        loop = _loop()
+        loop.run_until_complete(_put_all(puts))
+        loop.run_until_complete(_put_all([done]))  # last: the region is complete
+        return
+    for arr, index, values in [*puts, done]:  # inside a running loop (a notebook): one by one
+        arr[index] = values
 
-    async def put_all():  # zarr's cost is per chunk write: about half when they run together
-        await asyncio.gather(*puts)
 
-    loop = _loop()
-    loop.run_until_complete(put_all())
-    done = np.ones((1,) * len(where), dtype=np.int8)
-    loop.run_until_complete(arrays[DONE].async_array.setitem(tuple(where.values()), done))  # last: complete
+async def _put_all(puts) -> None:
+    """Write chunks concurrently: zarr's cost is per chunk write, about half when they run together."""
+    await asyncio.gather(*(arr.async_array.setitem(index, values) for arr, index, values in puts))
+
+
+def _equal(a, b) -> bool:
+    a, b = np.asarray(a), np.asarray(b)
+    if a.dtype.kind in "OUST" or b.dtype.kind in "OUST":
+        return a.shape == b.shape and [str(x) for x in a.ravel()] == [str(x) for x in b.ravel()]
+    return np.array_equal(a, b)
 
 
 _LOOPS = threading.local()
@@ -149,21 +168,40 @@ def _loop() -> asyncio.AbstractEventLoop:
     return loop
 
 
-# the arrays of zarr groups opened for writing in this process, keyed by store, group and template
-# marker (a template created again, by --force in another sweep, has a new marker and is opened again)
-_WRITABLE: dict[tuple, dict] = {}
+class _Target:
+    """A group of the store opened for writing: its arrays by name, its coordinates read once."""
+
+    def __init__(self, group):
+        self.arrays = dict(group.arrays())
+        self._coords: dict[str, np.ndarray] = {}
+        self._lock = threading.Lock()
+
+    def coordinate(self, name: str) -> np.ndarray:
+        with self._lock:
+            if name not in self._coords:
+                self._coords[name] = np.asarray(self.arrays[name][...])
+            return self._coords[name]
 
 
-def _writable(store: Path, group: str, marker: Path) -> dict:
-    """The arrays of group ``group`` of ``store`` by name, opened once per process and template."""
+# the groups opened for writing in this process, keyed by store, group and template marker (a
+# template created again, by --force in another sweep, has a new marker and is opened again)
+_WRITABLE: dict[tuple, _Target] = {}
+_WRITABLE_LOCK = threading.Lock()
+
+
+def _writable(store: Path, group: str, marker: Path) -> _Target:
+    """Group ``group`` of ``store``, opened once per process and template (thread-safe)."""
     import zarr
 
     key = (str(store), group, marker.stat().st_mtime_ns)
-    if key not in _WRITABLE:
-        _WRITABLE.clear()
-        g = zarr.open_group(_group_path(store, group), mode="r+")
-        _WRITABLE[key] = dict(g.arrays())
-    return _WRITABLE[key]
+    with _WRITABLE_LOCK:
+        target = _WRITABLE.get(key)
+        if target is None:
+            stale = [k for k in _WRITABLE if k[:2] == key[:2]]
+            for k in stale:
+                del _WRITABLE[k]
+            target = _WRITABLE[key] = _Target(zarr.open_group(_group_path(store, group), mode="r+"))
+        return target
 
 
 def _create_template(cfg, group, point_ds: xr.Dataset, store: Path, out_dir: Path, marker: Path) -> None:
@@ -184,8 +222,8 @@ def is_done(cfg, point, store: Path, out_dir: Path) -> bool:
     if not marker.exists():
         return False
     try:
-        marks = _writable(store, name, marker)[DONE]
-        return bool(marks[tuple(s.start for s in region(cfg, point).values())])
+        marks = _writable(store, name, marker).arrays[DONE]
+        return bool(np.asarray(marks[tuple(s.start for s in region(cfg, point).values()) or ...]))
     except (OSError, KeyError, ValueError, FileNotFoundError):
         return False
 
@@ -214,9 +252,12 @@ def check_store(cfg, store: Path, out_dir: Path, force: bool) -> None:
     """Refuse a store that holds another sweep (without ``force``); with ``force``, replace it.
 
     A store is this sweep's when each group it has a template of has this sweep's grid
-    coordinates and only this sweep's point keys.
+    coordinates, only this sweep's point keys, and this sweep's fingerprint (the hash of all its
+    point keys, which hash the points' resolved scenes).
     """
     if not store.exists():
+        for g in groups(cfg):  # left by a store removed by hand: its templates are gone with it
+            _marker(out_dir, g.name).unlink(missing_ok=True)
         return
     if not (store.is_dir() and (is_sweep_store(store) or not any(store.iterdir()))):
         raise FileExistsError(f"{store}: exists and is not a Zarr store; remove it or use another folder")
@@ -231,7 +272,7 @@ def check_store(cfg, store: Path, out_dir: Path, force: bool) -> None:
                 for c in want.coords:
                     same = same and c in ds.coords and np.array_equal(ds[c].values, want[c].values)
                 stored = {str(k) for k in np.asarray(ds["point_key"].values).ravel() if str(k)}
-                same = same and stored <= keys
+                same = same and stored <= keys and ds.attrs.get("sweep_points_sha256") == fingerprint(cfg)
         except (OSError, KeyError, ValueError, FileNotFoundError):
             same = False
     if same:
@@ -243,6 +284,14 @@ def check_store(cfg, store: Path, out_dir: Path, force: bool) -> None:
         _marker(out_dir, g.name).unlink(missing_ok=True)
 
 
+def fingerprint(cfg) -> str:
+    """SHA-256 of the sweep's sorted point keys: the same for the same points, whatever the file says."""
+    import hashlib
+
+    keys = sorted(p.key for g in groups(cfg) for p in g.points)
+    return hashlib.sha256(" ".join(keys).encode()).hexdigest()
+
+
 def finish(cfg, store: Path) -> Path:
     """Write the tree's root (variables collected over ``N``) and consolidate the store's metadata."""
     import zarr
@@ -252,11 +301,12 @@ def finish(cfg, store: Path) -> Path:
     gs = groups(cfg)
     with _quiet():
         if gs[0].name:
-            parts = []
-            for g in gs:
-                with xr.open_zarr(store, group=g.name, consolidated=False) as ds:
-                    parts.append(ds.drop_vars(DONE).load())
-            root = collected(parts, cfg, [g.name for g in gs], into=STORE).drop_encoding()
+            parts = [xr.open_zarr(store, group=g.name, consolidated=False).drop_vars(DONE) for g in gs]
+            try:  # only what the root keeps is read
+                root = collected(parts, cfg, [g.name for g in gs], into=STORE).drop_encoding().load()
+            finally:
+                for ds in parts:
+                    ds.close()
             root = root.assign_coords({n: c.astype(object) for n, c in root.coords.items() if c.dtype.kind in "US"})
             root = root.assign({n: v.astype(object) for n, v in root.data_vars.items() if v.dtype.kind in "US"})
             root.to_zarr(store, mode="a", consolidated=False)
