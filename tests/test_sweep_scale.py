@@ -15,7 +15,7 @@ import pytest
 import xarray as xr
 
 from membrane_nb.stats import traction_moments
-from membrane_nb.sweep import load_sweep, run_sweep
+from membrane_nb.sweep import load_sweep, open_sweep, run_sweep
 from membrane_nb.sweep.driver import run_point
 from membrane_nb.sweep.grid import points
 from tests.test_sweep import TINY, _write
@@ -62,7 +62,7 @@ def test_point_files_carry_their_grid_values_and_open_mfdataset_rebuilds_sweep_n
         assert str(one.point_key.item()) == p.key
     with (
         xr.open_mfdataset(str(tmp / "nc" / "point-*.nc"), combine="by_coords") as mf,
-        xr.open_dataset(tmp / "nc" / "sweep.nc") as ds,
+        open_sweep(tmp / "nc" / "sweep.nc") as ds,
     ):
         mf, ds = mf.load(), ds.load()
         xr.testing.assert_equal(mf, ds)  # timing included: the same files
@@ -273,8 +273,8 @@ FINITE = {
 def test_n_in_the_grid_gives_a_tree_of_ordinary_sweeps_and_a_root_over_n(tmp_path):
     cfg = load_sweep(_write(tmp_path, FINITE, "finite.yaml"))
     path = run_sweep(cfg, tmp_path / "tree", progress=False)
-    tree = xr.open_datatree(path)
-    assert set(tree.children) == {"N6", "N8"}
+    tree = open_sweep(path)
+    assert isinstance(tree, xr.DataTree) and set(tree.children) == {"N6", "N8"}
     root = tree.to_dataset(inherit=False).load()
     for n in (6, 8):
         # the group is the sweep of the other keys at that N, run on its own

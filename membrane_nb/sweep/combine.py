@@ -7,9 +7,10 @@ a combine holds about one point in memory whatever the number of points:
    static variables, attributes;
 2. one pass over the points (each file opened once, with netCDF4) copies each
    point's large variables into their place, variable by variable, exactly as
-   the point file stores them (type, attributes, fill value), chunked so that
-   one point is one chunk; it checks that the coordinates agree between the
-   points and collects the small per-point variables over the grid dims;
+   the point file stores them (type, attributes, fill value), in pieces of at
+   most 8 MiB that are also the chunks (a chunk never spans two points); it
+   checks that the coordinates agree between the points and that each file is
+   labelled for its place, and collects the small per-point variables;
 3. xarray writes those per-point variables.
 
 A grid over ``N`` gives a tree (netCDF groups ``N32``, ``N64``, ...; see

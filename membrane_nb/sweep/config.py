@@ -109,10 +109,30 @@ def parse_sweep(raw: Any, where: str = "sweep", text: str = "") -> SweepConfig:
     # every point must be a valid scene: report the first bad one with its grid key
     for p in points(cfg):
         try:
-            check_memory(load_scene(p.raw))
+            scene = load_scene(p.raw)
+            check_memory(scene)
         except SceneError as exc:
             raise SceneError(f"{where}: {p.label}: {exc}") from None
+        remember(p.key, scene)
     return cfg
+
+
+# the scenes checked by parse_sweep, by point key, for the run of the point in the same process
+# (building a scene costs about 2.5 ms; bounded, so that a sweep of 10^5 points keeps no more)
+_CHECKED: dict = {}
+_CHECKED_MAX = 4096
+
+
+def remember(key: str, scene) -> None:
+    if len(_CHECKED) >= _CHECKED_MAX:
+        _CHECKED.pop(next(iter(_CHECKED)))
+    _CHECKED[key] = scene
+
+
+def checked_scene(key: str, raw: dict):
+    """The scene of point ``key``: the one parse_sweep checked in this process, or built from ``raw``."""
+    scene = _CHECKED.pop(key, None)
+    return scene if scene is not None else load_scene(raw)
 
 
 def _grid_axis(where: str, key: str, values: Any) -> tuple[str, tuple]:

@@ -23,10 +23,9 @@ from ..files import file_lock, partial_prefix
 from ..io import write_netcdf
 from ..params import SceneError
 from ..restart import CheckpointError, checkpoint_path, discard, execute
-from ..scene import load_scene
 from . import zarrstore
 from .combine import write_combined
-from .config import SweepConfig
+from .config import SweepConfig, checked_scene
 from .grid import Point, points
 from .layout import labelled_as, point_coords, point_dataset, relabel
 
@@ -157,7 +156,7 @@ def run_point(
                 zarrstore.write_point(cfg, point, ds, Path(store), out)
             return {"key": key, "status": "copied", **idle}
         t0 = time.perf_counter()
-        scene = load_scene(point.raw)
+        scene = checked_scene(key, point.raw)
 
         def write(result):  # with check-points, inside the run's signal handling
             wall = time.perf_counter() - t0
@@ -425,6 +424,43 @@ def _account(p: Point, info: dict, bar: _Progress, failures: list) -> bool:
     return False
 
 
+# dask tasks of small points carry several: a task costs the scheduler and the driver about 8 ms
+BATCH_BOND_UPDATES = 2e7  # a task holds points until their estimated work reaches this (about 0.1 s)
+BATCH_MAX = 32
+
+
+def _work(p: Point) -> float:
+    """Estimated bond updates of a point: 2 N^2 R t_end / dt (an automatic dt counts as 0.01)."""
+    m, r = p.raw.get("model", {}), p.raw.get("run", {})
+    dt = r.get("dt", 0.01)
+    dt = dt if isinstance(dt, (int, float)) and dt > 0 else 0.01
+    return 2.0 * m.get("N", 64) ** 2 * r.get("realizations", 1) * float(r.get("t_end", 1.0)) / dt
+
+
+def batches(pending: list[Point], slots: int) -> list[list[Point]]:
+    """Group ``pending`` (in order) into dask tasks: one point per task unless points are small.
+
+    A task takes points until their estimated work reaches :data:`BATCH_BOND_UPDATES` (at most
+    :data:`BATCH_MAX`), and there are always at least 4 tasks per worker thread, so that the
+    workers stay balanced; a point of real size is a task of its own.
+    """
+    cap = max(1, min(BATCH_MAX, len(pending) // (4 * slots)))
+    out: list[list[Point]] = []
+    work = 0.0
+    for p in pending:
+        if not out or len(out[-1]) >= cap or work >= BATCH_BOND_UPDATES:
+            out.append([])
+            work = 0.0
+        out[-1].append(p)
+        work += _work(p)
+    return out
+
+
+def run_points(cfg: SweepConfig, batch: list[Point], out_dir: str, *args) -> list[dict]:
+    """:func:`run_point` for each point of ``batch`` in turn (one dask task)."""
+    return [run_point(cfg, p, out_dir, *args) for p in batch]
+
+
 def _connect(scheduler: str):
     from dask.distributed import Client
 
@@ -479,27 +515,28 @@ def _run_dask(
         todo, wait = pending, False
         where = str(out_dir.resolve())
         zstore = None if store is None else str(store.resolve())
+        slots = max(1, sum(client.nthreads().values()))
         while todo:
             futures = {
                 client.submit(
-                    run_point,
+                    run_points,
                     cfg,
-                    p,
+                    batch,
                     where,
                     wait,
                     ckpt,
                     zstore,
-                    key=f"point-{p.key}-{int(wait)}",
+                    key=f"point-{batch[0].key}-{len(batch)}-{int(wait)}",
                     retries=retries,
                     pure=False,
-                ): p
-                for p in todo
+                ): batch
+                for batch in batches(todo, slots)
             }
             busy = []
             for fut in as_completed(futures):
-                p = futures[fut]
-                if _account(p, fut.result(), bar, failures):
-                    busy.append(p)
+                for p, info in zip(futures[fut], fut.result(), strict=True):
+                    if _account(p, info, bar, failures):
+                        busy.append(p)
             todo, wait = busy, True
         failed = False
     finally:
