@@ -297,7 +297,8 @@ def collected(parts: list[xr.Dataset], cfg, names: list[str], into: str = "sweep
         axis = full_coords(cfg)[key]
         root = xr.concat(subs, dim=axis, data_vars="all", coords="different", compat="equals", join="exact")
         root = root.transpose(*grid_dims(cfg), ...).assign_coords({key: axis})
-        # C order: zarr 3 writes a transposed (F-ordered) array of strings in the wrong order
+        # C order: zarr 3.1 scrambles an F-ordered array of strings that covers a chunk exactly
+        # (zarr-python issue 3558, fixed by pull request 4116)
         root = root.copy(data={n: np.require(v.values, requirements="C") for n, v in root.data_vars.items()})
     else:
         root = xr.Dataset()
