@@ -113,17 +113,24 @@ def test_tutorial_notebook_snippets_run(tutorial_dir, monkeypatch):
                 namespace[name].close()
 
 
-def test_sweep_notebook_runs_on_the_tutorial_grid(tutorial_dir, tmp_path, monkeypatch):
-    path = tutorial_dir / "sw" / "sweep.nc"
-    monkeypatch.setenv("MEMBRANE_NB_SWEEP", str(path))
-    monkeypatch.setenv("MEMBRANE_NB_FIGURES", str(tmp_path))
+def run_example(script: Path, figures: Path, monkeypatch, *args: str) -> str:
+    """Run a docs/examples script as ``python SCRIPT ARGS`` with its figures in ``figures``; its stdout."""
+    monkeypatch.setenv("MEMBRANE_NB_FIGURES", str(figures))
+    monkeypatch.setattr("sys.argv", [script.name, *args])
     out = io.StringIO()
     try:
         with redirect_stdout(out):
-            runpy.run_path(str(SWEEP_NOTEBOOK), run_name="__main__")
+            runpy.run_path(str(script), run_name="__main__")
     finally:
         plt.close("all")
-    assert "skipping" not in out.getvalue(), out.getvalue()
+    return out.getvalue()
+
+
+def test_sweep_notebook_runs_on_the_tutorial_grid(tutorial_dir, tmp_path, monkeypatch):
+    path = tutorial_dir / "sw" / "sweep.nc"
+    monkeypatch.setenv("MEMBRANE_NB_SWEEP", str(path))
+    text = run_example(SWEEP_NOTEBOOK, tmp_path, monkeypatch)
+    assert "skipping" not in text, text
     assert (tmp_path / "sweep_Phi.png").stat().st_size > 1000
     assert (tmp_path / "sweep_traction_kurtosis.png").stat().st_size > 1000
 
@@ -139,15 +146,7 @@ def test_finite_size_example_fits_the_slope_at_every_n(tmp_path, monkeypatch):
     sweep = tmp_path / "fs.yaml"
     sweep.write_text(yaml.safe_dump(cfg))
     assert cli_main(["sweep", str(sweep), "-o", str(tmp_path / "fs"), "--no-progress"]) == 0
-    monkeypatch.setenv("MEMBRANE_NB_FIGURES", str(tmp_path))
-    monkeypatch.setattr("sys.argv", ["finite_size.py", str(tmp_path / "fs" / "sweep.nc")])
-    out = io.StringIO()
-    try:
-        with redirect_stdout(out):
-            runpy.run_path(str(FINITE_SIZE), run_name="__main__")
-    finally:
-        plt.close("all")
-    text = out.getvalue()
+    text = run_example(FINITE_SIZE, tmp_path, monkeypatch, str(tmp_path / "fs" / "sweep.nc"))
     rows = [line.split() for line in text.splitlines() if re.match(r"^\s+(8|12|16)\s", line)]
     assert [int(r[0]) for r in rows] == [8, 12, 16], text
     # the slopes the script prints are those of the root's Phi(t), fitted here independently

@@ -254,16 +254,11 @@ def test_bad_format_and_missing_zarr_are_one_line_errors(tmp_path, capsys, monke
 
 # -- N in the grid ----------------------------------------------------------------------------------
 
+# TINY's base scene with velocity correlations too, over xi and N (TINY sets N = 6: dropped)
 FINITE = {
-    "scene": "demo",
+    "scene": TINY["scene"],
     "set": {
-        "model.drive": "pm",
-        "run.t_end": 2.0,
-        "run.dt": 0.1,
-        "run.realizations": 2,
-        "observe.row_velocity.times": [2.0],
-        "observe.order_parameter.every": 1.0,
-        "observe.traction": {"layers": [1, 2], "times": [2.0]},
+        **{k: v for k, v in TINY["set"].items() if k != "model.N"},
         "observe.velocity_correlation": {"rows": [1, 4], "times": [2.0], "max_lag": 3},
     },
     "grid": {"xi": [2.0, 5.0], "N": [6, 8]},

@@ -40,6 +40,7 @@ from .layout import (
     group_coords,
     group_dims,
     groups,
+    labels_match,
     point_coords,
     region,
     shape_keys,
@@ -63,8 +64,8 @@ _KEPT_ATTRS = (
     "velocity_correlation_note",
     "order_parameter_zero_below",
 )
-# a point's variable is copied (and chunked) in pieces of at most this many bytes along its first own dim:
-# a netCDF4 write holds a few copies of what it writes, so pieces keep the combine's memory small
+# a point's variable is copied (and chunked) in pieces of at most this many bytes along its leading own
+# dims: a netCDF4 write holds a few copies of what it writes, so pieces keep the combine's memory small
 PIECE_BYTES = 8 * 2**20
 
 
@@ -77,12 +78,10 @@ def sweep_attrs(cfg, first: dict, group: str = "", into: str = "sweep.nc") -> di
     gdims = grid_dims(cfg)
     attrs = {k: first[k] for k in _KEPT_ATTRS if k in first and k not in gdims}
     n = math.prod(cfg.shape)
+    how = f"run into point-<key>.nc and combined into {into}" if into.endswith(".nc") else f"written into {into}"
     attrs.update(
         title=f"membrane_nb sweep {cfg.name}" + (f", group {group}" if group else ""),
-        history=f"membrane_nb {first.get('membrane_nb_version', '?')}: sweep {cfg.name}, "
-        f"{n} grid points run into point-<key>.nc and combined into {into}"
-        if into.endswith(".nc")
-        else f"{n} grid points written into {into}",
+        history=f"membrane_nb {first.get('membrane_nb_version', '?')}: sweep {cfg.name}, {n} grid points {how}",
         sweep_name=cfg.name,
         sweep_yaml=cfg.text,
         base_scene_yaml=yaml.safe_dump(cfg.base, sort_keys=False, default_flow_style=None),
@@ -194,8 +193,8 @@ def _piece(shape: tuple[int, ...], itemsize: int) -> tuple[int, ...]:
 def _define(g, src, names: list[str], gdims: tuple[str, ...], group: Group) -> None:
     """Create the large variables in group ``g`` as ``src`` (the first point file) stores them.
 
-    A chunk is one point's variable, or a piece of it along its first own dim when that is
-    larger than :data:`PIECE_BYTES`.
+    A chunk is one point's variable, or a piece of it along its leading own dims when that is
+    larger than :data:`PIECE_BYTES` (:func:`_piece`).
     """
     for name in names:
         v = src.variables[name]
@@ -235,12 +234,12 @@ def _check(src, p: Point, schema: _Schema, reference: dict[str, np.ndarray], coo
     names = [n for n in src.variables if n in schema.var_attrs]
     if sorted(names) != sorted(schema.names):
         raise ValueError(f"{p.label}: its point file has other variables than the first point's")
-    dims = tuple(dict.fromkeys(dim for dim, _, _ in coords.values()))
-    labelled = src.variables["dt"].dimensions == dims and all(  # (point_key has a string-length dim too)
-        name in src.variables and np.array_equal(src.variables[name][...], values)
-        for name, (_, values, _) in coords.items()
-    )
-    if not labelled:  # another sweep sharing the folder relabelled it meanwhile
+
+    def values_of(name, dim):
+        return src.variables[name][...] if name in src.variables else None
+
+    # (the dims of dt: point_key has a string-length dim too)
+    if not labels_match(src.variables["dt"].dimensions, values_of, coords):  # relabelled by another sweep
         raise ValueError(f"{p.label}: its point file is labelled for another grid; run the sweep again to relabel it")
     for name, values in reference.items():
         if name not in src.variables or not np.array_equal(src.variables[name][...], values):
@@ -262,6 +261,16 @@ def _traction_moments(ds: xr.Dataset) -> dict[str, xr.DataArray]:
     return out
 
 
+def _same_shape(name: str, a: xr.Dataset, b: xr.Dataset, gdims: set[str]) -> bool:
+    """True when variable ``name`` has the same own dims, sizes and coordinates in groups ``a`` and ``b``."""
+    own = [d for d in a[name].dims if d not in gdims]
+    if name not in b.data_vars or [d for d in b[name].dims if d not in gdims] != own:
+        return False
+    return all(
+        a.sizes[d] == b.sizes[d] and (d not in a.coords or np.array_equal(a[d].values, b[d].values)) for d in own
+    )
+
+
 def collected(parts: list[xr.Dataset], cfg, names: list[str], into: str = "sweep.nc") -> xr.Dataset:
     """The root of a tree: the variables whose dims and coordinates agree in every group, over the shape key.
 
@@ -271,20 +280,7 @@ def collected(parts: list[xr.Dataset], cfg, names: list[str], into: str = "sweep
     (key,) = shape_keys(cfg)
     gdims = set(grid_dims(cfg))
     first = parts[0]
-    keep = []
-    for name in first.data_vars:
-        own = [d for d in first[name].dims if d not in gdims]
-        same = name not in STATIC
-        for ds in parts[1:]:
-            same = same and name in ds.data_vars and [d for d in ds[name].dims if d not in gdims] == own
-            for d in own if same else ():
-                same = ds.sizes[d] == first.sizes[d] and (
-                    d not in first.coords or np.array_equal(ds[d].values, first[d].values)
-                )
-                if not same:
-                    break
-        if same:
-            keep.append(name)
+    keep = [n for n in first.data_vars if n not in STATIC and all(_same_shape(n, first, ds, gdims) for ds in parts[1:])]
     extra = []
     if "traction" in first.data_vars and "traction" not in keep:  # its moments are shape-free
         parts = [ds.assign(_traction_moments(ds)) for ds in parts]

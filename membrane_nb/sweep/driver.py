@@ -27,23 +27,25 @@ from . import zarrstore
 from .combine import write_combined
 from .config import SweepConfig, checked_scene
 from .grid import Point, points
-from .layout import labelled_as, point_coords, point_dataset, relabel
+from .layout import LOCK_DIR, labelled_as, point_coords, point_dataset, relabel
 
 SWEEP_FILE = "sweep.nc"
 LOCK_FILE = ".sweep.lock"  # held while sweep.nc is checked and written
-LOCK_DIR = ".locks"  # one lock file per point, held while the point runs
 CONNECT_TIMEOUT_S = 10
 
 
-def _complete(path: Path, key: str, coords: dict | None = None) -> bool:
-    """True when ``path`` is a finished point file of ``key`` (labelled with ``coords``, if given)."""
+def _point_file(path: Path, key: str, coords: dict) -> str:
+    """What ``path`` holds: ``""`` (no finished point file of ``key``), ``"ok"`` (one labelled with
+    ``coords``) or ``"other"`` (one labelled for another grid: the same result, to relabel)."""
     if not path.exists():
-        return False
+        return ""
     try:
         with xr.open_dataset(path, engine="netcdf4") as ds:
-            return ds.attrs.get("point_key") == key and (coords is None or labelled_as(ds, coords))
+            if ds.attrs.get("point_key") != key:
+                return ""
+            return "ok" if labelled_as(ds, coords) else "other"
     except (OSError, ValueError, RuntimeError):
-        return False
+        return ""
 
 
 def _lock_path(out_dir: Path, key: str) -> Path:
@@ -140,13 +142,14 @@ def run_point(
         if store is not None and zarrstore.is_done(cfg, point, Path(store), out):
             discard(ckpt, tidy=False)
             return {"key": key, "status": "exists", **idle}
-        if _complete(path, key):
+        found = _point_file(path, key, coords)
+        if found:
             discard(ckpt, tidy=False)  # left by a process killed between writing the point and removing it
-            if store is None and _complete(path, key, coords):
+            if store is None and found == "ok":
                 return {"key": key, "status": "exists", **idle}
             with xr.open_dataset(path, engine="netcdf4") as ds:
                 ds = ds.load()
-            if not labelled_as(ds, coords):  # written by a sweep over other grid keys: the same result
+            if found == "other":  # written by a sweep over other grid keys: the same result
                 ds = relabel(ds, coords)
                 if store is None:
                     with _local_locks():
@@ -213,9 +216,7 @@ def _executor_env(workers: int) -> dict:
 FORMATS = ("netcdf", "zarr")
 
 
-def _n_complete(out_dir: Path, pts: list[Point], done: set[str] | None = None) -> int:
-    if done is not None:
-        return len(done)
+def _n_complete(out_dir: Path, pts: list[Point]) -> int:
     return sum((out_dir / p.filename).exists() for p in pts)
 
 
@@ -365,7 +366,7 @@ def run_sweep(
             more = f" (and {len(failures) - 1} more points diverged)" if len(failures) > 1 else ""
             raise type(exc)(f"{p.label}: {exc}{more}")
     except BaseException as exc:
-        n = _n_complete(out_dir, pts, zarrstore.done(cfg, store, out_dir) if store is not None else None)
+        n = len(zarrstore.done(cfg, store, out_dir)) if store is not None else _n_complete(out_dir, pts)
         exc.sweep_note = (
             f"{n} of {len(pts)} points are complete in {out_dir} and kept; rerun the same command to resume"
         )
@@ -391,7 +392,7 @@ def _pending(out_dir: Path, pts: list[Point], cfg: SweepConfig, store: Path | No
         (out_dir / LOCK_DIR).mkdir(exist_ok=True)
         done = zarrstore.done(cfg, store, out_dir)
         return [p for p in pts if p.key not in done]
-    return [p for p in pts if not _complete(out_dir / p.filename, p.key, point_coords(cfg, p))]
+    return [p for p in pts if _point_file(out_dir / p.filename, p.key, point_coords(cfg, p)) != "ok"]
 
 
 def _report(p: Point, info: dict, bar: _Progress) -> None:

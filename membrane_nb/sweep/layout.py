@@ -35,6 +35,8 @@ PER_POINT = (
     "timing_kernel_seconds",
     "timing_bond_updates_per_second",
 )
+# the folder of a sweep's lock files (one per point) and, for Zarr, its template marks
+LOCK_DIR = ".locks"
 # model keys that change array shapes: a grid over one of them is a tree of groups
 SHAPE_KEYS = ("N",)
 # variables that are the same at every grid point of a group (the bond table) are stored once
@@ -152,6 +154,11 @@ def point_coords(cfg: Grid, point: Point) -> dict[str, tuple[str, np.ndarray, di
     }
 
 
+def coords_dims(coords: dict) -> tuple[str, ...]:
+    """The dims of a point's grid coordinates (:func:`point_coords`), in grid order."""
+    return tuple(dict.fromkeys(dim for dim, _, _ in coords.values()))
+
+
 def region(cfg: Grid, point: Point) -> dict[str, slice]:
     """The point's place in its group's arrays, as ``{dim: slice}`` over :func:`group_dims`."""
     return {d: slice(i, i + 1) for d, i in zip(grid_dims(cfg), point.index, strict=True) if d not in SHAPE_KEYS}
@@ -180,7 +187,7 @@ def point_dataset(run: xr.Dataset, coords: dict, key: str, wall_seconds: float) 
         wall time and throughput (``timing_*``). The run's attributes are kept, with ``point_key``
         and ``point_wall_seconds``.
     """
-    gdims = tuple(dict.fromkeys(dim for dim, _, _ in coords.values()))
+    gdims = coords_dims(coords)
     ones = dict.fromkeys(gdims, 1)
     attrs = run.attrs
     per_point = {
@@ -217,19 +224,35 @@ def point_dataset(run: xr.Dataset, coords: dict, key: str, wall_seconds: float) 
     return ds
 
 
+def labels_match(file_dims, values_of, coords: dict) -> bool:
+    """True when a point file carries exactly the grid coordinates ``coords``.
+
+    ``file_dims`` are the dims of its per-point variables; ``values_of(name, dim)`` returns the
+    values of its coordinate ``name`` on ``dim``, or None when it has none. Serves xarray
+    (:func:`labelled_as`) and the combine's netCDF4 reads alike.
+    """
+    if tuple(file_dims) != coords_dims(coords):
+        return False
+    for name, (dim, values, _) in coords.items():
+        got = values_of(name, dim)
+        if got is None or not np.array_equal(got, values):
+            return False
+    return True
+
+
 def labelled_as(ds: xr.Dataset, coords: dict) -> bool:
     """True when the point dataset ``ds`` carries exactly the grid coordinates ``coords``.
 
     A point's key depends on its scene only, so a point file written by a sweep over other grid
     keys (sharing the folder) is the same result under other labels.
     """
-    dims = tuple(dict.fromkeys(dim for dim, _, _ in coords.values()))
-    if "point_key" not in ds or ds["point_key"].dims != dims:
+    if "point_key" not in ds:
         return False
-    return all(
-        name in ds.coords and ds[name].dims == (dim,) and np.array_equal(ds[name].values, values)
-        for name, (dim, values, _) in coords.items()
-    )
+
+    def values_of(name, dim):
+        return ds[name].values if name in ds.coords and ds[name].dims == (dim,) else None
+
+    return labels_match(ds["point_key"].dims, values_of, coords)
 
 
 def relabel(ds: xr.Dataset, coords: dict) -> xr.Dataset:

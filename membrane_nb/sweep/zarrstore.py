@@ -35,7 +35,7 @@ import numpy as np
 import xarray as xr
 
 from ..files import file_lock
-from .layout import STATIC, group_coords, group_dims, group_of, groups, region
+from .layout import LOCK_DIR, STATIC, group_coords, group_dims, group_of, groups, region
 
 STORE = "sweep.zarr"
 DONE = "point_done"
@@ -62,7 +62,18 @@ def _quiet():
 
 
 def _marker(out_dir: Path, group: str) -> Path:
-    return out_dir / ".locks" / f"template-{group or 'root'}.done"
+    return out_dir / LOCK_DIR / f"template-{group or 'root'}.done"
+
+
+def _cell(cfg, point):
+    """The point's index in its group's ``point_done`` (``...`` for a group without grid dims)."""
+    return tuple(s.start for s in region(cfg, point).values()) or ...
+
+
+def _vlen_strings(ds: xr.Dataset) -> xr.Dataset:
+    """Labels as variable-length strings: zarr 3 has no specified fixed-width string type."""
+    ds = ds.assign_coords({n: c.astype(object) for n, c in ds.coords.items() if c.dtype.kind in "US"})
+    return ds.assign({n: v.astype(object) for n, v in ds.data_vars.items() if v.dtype.kind in "US"})
 
 
 def is_sweep_store(path: Path) -> bool:
@@ -102,10 +113,7 @@ def _template(cfg, group, point_ds: xr.Dataset) -> tuple[xr.Dataset, dict]:
     data_vars[DONE] = xr.Variable(gdims, np.zeros(shape, dtype=np.int8), _DONE_ATTRS)
     encoding[DONE] = {"chunks": (1,) * len(gdims)}
     run_coords = {n: c for n, c in point_ds.coords.items() if not set(c.dims) & set(gdims)}
-    ds = xr.Dataset(data_vars, coords={**run_coords, **coords.coords})
-    # labels as variable-length strings: zarr 3 has no specified fixed-width string type
-    ds = ds.assign_coords({n: c.astype(object) for n, c in ds.coords.items() if c.dtype.kind in "US"})
-    ds = ds.assign({n: v.astype(object) for n, v in ds.data_vars.items() if v.dtype.kind in "US"})
+    ds = _vlen_strings(xr.Dataset(data_vars, coords={**run_coords, **coords.coords}))
     ds.attrs.update(sweep_attrs(cfg, point_ds.attrs, group.name, into=STORE))
     ds.attrs.update(group.values)
     ds.attrs["sweep_points_sha256"] = fingerprint(cfg)
@@ -133,7 +141,7 @@ def write_point(cfg, point, point_ds: xr.Dataset, store: Path, out_dir: Path) ->
         index = tuple(where.get(d, slice(None)) for d in var.dims) or ...  # a 0-d variable: ...
         values = var.values.astype(object) if var.dtype.kind in "US" else np.require(var.values, requirements="C")
         puts.append((target.arrays[name], index, values))
-    done = (target.arrays[DONE], tuple(where.values()) or ..., np.ones((1,) * len(where), dtype=np.int8))
+    done = (target.arrays[DONE], _cell(cfg, point), np.int8(1))
     try:
         asyncio.get_running_loop()
     except RuntimeError:  # no event loop in this thread: write the chunks together
@@ -206,7 +214,7 @@ def _writable(store: Path, group: str, marker: Path) -> _Target:
 
 def _create_template(cfg, group, point_ds: xr.Dataset, store: Path, out_dir: Path, marker: Path) -> None:
     """Create the group's template unless another process did while this one waited for the lock."""
-    with file_lock(out_dir / ".locks" / f"template-{group.name or 'root'}.lock"):
+    with file_lock(out_dir / LOCK_DIR / f"template-{group.name or 'root'}.lock"):
         if marker.exists():
             return
         ds, encoding = _template(cfg, group, point_ds)
@@ -223,7 +231,7 @@ def is_done(cfg, point, store: Path, out_dir: Path) -> bool:
         return False
     try:
         marks = _writable(store, name, marker).arrays[DONE]
-        return bool(np.asarray(marks[tuple(s.start for s in region(cfg, point).values()) or ...]))
+        return bool(np.asarray(marks[_cell(cfg, point)]))
     except (OSError, KeyError, ValueError, FileNotFoundError):
         return False
 
@@ -241,10 +249,7 @@ def done(cfg, store: Path, out_dir: Path) -> set[str]:
             marks = np.asarray(g[DONE][...])
         except (OSError, KeyError, ValueError, FileNotFoundError):
             continue
-        for p in group.points:
-            idx = tuple(s.start for s in region(cfg, p).values())
-            if marks[idx]:
-                keys.add(p.key)
+        keys.update(p.key for p in group.points if marks[_cell(cfg, p)])
     return keys
 
 
@@ -261,9 +266,10 @@ def check_store(cfg, store: Path, out_dir: Path, force: bool) -> None:
         return
     if not (store.is_dir() and (is_sweep_store(store) or not any(store.iterdir()))):
         raise FileExistsError(f"{store}: exists and is not a Zarr store; remove it or use another folder")
-    keys = {p.key for g in groups(cfg) for p in g.points}
+    gs = groups(cfg)
+    keys = {p.key for g in gs for p in g.points}
     same = True
-    for g in groups(cfg):
+    for g in gs:
         if not _marker(out_dir, g.name).exists():
             continue
         try:
@@ -307,8 +313,6 @@ def finish(cfg, store: Path) -> Path:
             finally:
                 for ds in parts:
                     ds.close()
-            root = root.assign_coords({n: c.astype(object) for n, c in root.coords.items() if c.dtype.kind in "US"})
-            root = root.assign({n: v.astype(object) for n, v in root.data_vars.items() if v.dtype.kind in "US"})
-            root.to_zarr(store, mode="a", consolidated=False)
+            _vlen_strings(root).to_zarr(store, mode="a", consolidated=False)
         zarr.consolidate_metadata(str(store))
     return store

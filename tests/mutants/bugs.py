@@ -277,8 +277,8 @@ BUGS: tuple[Bug, ...] = (
     Bug(
         "sweep-any-file-is-done",
         "membrane_nb/sweep/driver.py",
-        '            return ds.attrs.get("point_key") == key',
-        "            return True",
+        '            if ds.attrs.get("point_key") != key:',
+        "            if False:",
         "resume takes any readable point file as finished, whoever wrote it",
         ("tests/test_sweep.py::test_rerun_skips_finished_points_and_gives_the_same_dataset",),
     ),
