@@ -301,8 +301,8 @@ BUGS: tuple[Bug, ...] = (
     Bug(
         "zarr-resume-ignores-done-marks",
         "membrane_nb/sweep/zarrstore.py",
-        "            if marks[idx]:\n",
-        "            if True:\n",
+        "for p in group.points if marks[_cell(cfg, p)])",
+        "for p in group.points if True)",
         "a resumed Zarr sweep takes every point of a group with a template as done",
         ("tests/test_sweep_scale.py",),
     ),
