@@ -114,14 +114,18 @@ def test_sigkill_at_five_random_moments_then_the_same_command_equals_an_uninterr
     sc = scene_file(tmp_path, "long", model, run, every_observable(t_end))
     out = tmp_path / "out.nc"
     ckpt = restart.checkpoint_path(out)
-    cmd = [*CLI, "run", str(sc), "-o", str(out), "--checkpoint-every", "1"]
+    # a check-point every 0.3 s and kills within 0.3 s of the first: each process advances the run by
+    # at most about 0.6 s, so five kills stay well inside it on a fast machine too (with 1 s, a CI
+    # machine twice as fast as usual finished the run before the fifth kill)
+    every = 0.3
+    cmd = [*CLI, "run", str(sc), "-o", str(out), "--checkpoint-every", str(every)]
     rng = np.random.default_rng(sorted(KILLED).index(variant))
     steps = []
-    for moment in rng.uniform(0.0, 1.0, size=5):
+    for moment in rng.uniform(0.0, every, size=5):
         before = _identity(ckpt)
         p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         # once this process has written a check-point of its own (it is running, whatever its
-        # start-up took), kill it at a random moment of the next second: between two
+        # start-up took), kill it at a random moment of the next interval: between two
         # check-points, or while it writes one
         deadline = time.monotonic() + 120
         while _identity(ckpt) == before:
