@@ -104,7 +104,9 @@ def rest_lengths(lat: Lattice, shift: np.ndarray) -> np.ndarray:
     flat = shift.reshape(R, 2, N * N)
     i, j = lat.bond_cell.T
     d = lat.bond_stencil.T[None] + flat[:, :, j] - flat[:, :, i]
-    return np.sqrt((d**2).sum(axis=1)).reshape(R, N - 1, 2, N)
+    # d inherits the transposed layout of the stencil (realizations fastest): copy to C order,
+    # or every per-realization kernel loop over these lengths strides across realizations
+    return np.ascontiguousarray(np.sqrt((d**2).sum(axis=1)).reshape(R, N - 1, 2, N))
 
 
 def drive_profile(model: ModelParams) -> np.ndarray:

@@ -110,7 +110,8 @@ class State:
 
 
 def _as(dtype: np.dtype, x):
-    return x.astype(dtype, copy=False) if isinstance(x, np.ndarray) else dtype.type(x)
+    """``x`` in ``dtype``: a C-contiguous array (what the kernels are compiled for), or a scalar."""
+    return np.asarray(x, dtype=dtype, order="C") if isinstance(x, np.ndarray) else dtype.type(x)
 
 
 def init_state(scene: Scene, disorder: Disorder | None = None) -> State:
