@@ -249,3 +249,22 @@ def test_zeros_of_the_construction():
         ((a, b),) = package_normals_from_bits([hi], [0])
         assert b == 0.0 and a > 0
         assert a == pytest.approx(_ref_normal_from_bits(hi, 0)[0], abs=_normal_tolerance(a))
+
+
+def test_the_radius_uniform_is_the_correctly_rounded_float32_of_hi_plus_one_for_every_hi():
+    """``unit_open32`` builds float32(hi + 1) from two exact halves; compare it with the direct
+    (correctly rounded) conversion of the 64-bit integer hi + 1 for all 2^32 values of hi."""
+    import numba
+
+    from membrane_nb.kernels.counter_rng import unit_open32
+
+    @numba.njit
+    def mismatches():
+        bad = 0
+        for x in range(2**32):
+            direct = np.float32(np.uint64(x) + np.uint64(1)) * np.float32(2.0**-32)
+            if unit_open32(np.uint32(x)) != direct:
+                bad += 1
+        return bad
+
+    assert mismatches() == 0

@@ -26,8 +26,6 @@ _S31 = np.uint64(31)
 _S11 = np.uint64(11)
 _S32 = np.uint64(32)
 _LOW32 = np.uint64(0xFFFFFFFF)
-_LOW30 = np.uint64(0x3FFFFFFF)
-_ZERO = np.uint64(0)
 _ONE = np.uint64(1)
 _TWO_M53 = 2.0**-53
 
@@ -90,10 +88,29 @@ _L = tuple(
 _L0, _L1, _L2, _L3, _L4, _L5, _L6, _L7, _L8 = _L
 _S1, _S2, _S3 = _F(-1.9515295891e-4), _F(8.3321608736e-3), _F(-1.6666654611e-1)
 _C1, _C2, _C3 = _F(2.443315711809948e-5), _F(-1.388731625493765e-3), _F(4.166664568298827e-2)
+_F_TWO_16 = _F(65536.0)
+_I0 = np.int32(0)
+_I1 = np.int32(1)
+_I16 = np.int32(16)
+_I30 = np.int32(30)
+_U31 = np.uint32(31)
+_LOW16_I = np.int32(0xFFFF)
+_LOW30_I = np.int32(0x3FFFFFFF)
 _I23 = np.int32(23)
 _I127 = np.int32(127)
 _MANT32 = np.int32(0x007FFFFF)
 _EXP_ONE32 = np.int32(0x3F800000)
+
+
+@helper
+def _f32(i):
+    """float32 of an integer known to fit in int32, converted from int32.
+
+    Numba widens int32 arithmetic to int64; converting that to float32 has no
+    AVX2 instruction and breaks the vector loop into scalar conversions, so
+    the value is narrowed to int32 first (same value, same rounding).
+    """
+    return _F(np.int32(i))
 
 
 @helper
@@ -104,11 +121,11 @@ def log32(x):
     ln(1 + t), t = y - 1, by a degree-9 polynomial.
     """
     b = float32_bits(x)
-    e = (b >> _I23) - _I127
+    e = np.int32((b >> _I23) - _I127)
     y = bits_float32(np.int32((b & _MANT32) | _EXP_ONE32))
     if y > _F_SQRT2:
         y = y * _FH
-        e = e + 1
+        e = np.int32(e + _I1)
     t = y - _F1
     z = t * t
     p = _L0 * t + _L1
@@ -119,31 +136,50 @@ def log32(x):
     p = p * t + _L6
     p = p * t + _L7
     p = p * t + _L8
-    return _F(e) * _F_LN2 + (t + (p * t * z - _FH * z))
+    return _f32(e) * _F_LN2 + (t + (p * t * z - _FH * z))
 
 
 @helper
 def cos_sin_turn32(k):
-    """(cos, sin) in float32 of the angle 2 pi k / 2**32 for an integer 0 <= k < 2**32, branch-free.
+    """(cos, sin) in float32 of the angle 2 pi k / 2**32 for a uint32 ``k``, branch-free.
 
     The top two bits pick the quadrant, the lower 30 bits the angle phi in
-    [0, pi/2) within it, evaluated as pi/4 + psi with |psi| <= pi/4.
+    [0, pi/2) within it, evaluated as pi/4 + psi with |psi| <= pi/4. Every
+    integer is converted to float32 from an int32 (``_f32``).
     """
-    swap = (k >> _S30) & _ONE
-    flip = k >> _S31
-    psi = (_F(k & _LOW30) * _F_TWO_M30 - _FH) * _F_PI_2
+    kk = np.int32(k)  # the same 32 bits
+    swap = (kk >> _I30) & _I1
+    flip = np.int32(np.uint32(k) >> _U31)
+    psi = (_f32(kk & _LOW30_I) * _F_TWO_M30 - _FH) * _F_PI_2
     z = psi * psi
     s = ((_S1 * z + _S2) * z + _S3) * z * psi + psi
     c = ((_C1 * z + _C2) * z + _C3) * z * z - _FH * z + _F1
     sp = (s + c) * _F_RSQRT2  # sin(phi)
     cp = (c - s) * _F_RSQRT2  # cos(phi)
-    sign = _F1 - _F2 * _F(flip)
+    sign = _F1 - _F2 * _f32(flip)
     cs = cp
     sn = sp
-    if swap != _ZERO:
+    if swap != _I0:
         cs = -sp
         sn = cp
     return sign * cs, sign * sn
+
+
+@helper
+def unit_open32(hi):
+    """float32(hi + 1) 2^-32 in (0, 1] for a 32-bit integer ``hi``, without a 64-bit conversion.
+
+    hi + 1 (up to 2^32) is rounded to float32 as a + b with a = (hi >> 16) 2^16
+    and b = (hi & 0xFFFF) + 1, both exact in float32: one IEEE addition rounds
+    the exact sum once, so the result is the direct conversion of hi + 1, bit
+    for bit (checked for every hi by tests/test_known_answers.py). The direct
+    conversion from a 64-bit integer has no AVX2 instruction and cost 14 % of
+    the transform.
+    """
+    h = np.int32(hi)  # the same 32 bits
+    a = _f32((h >> _I16) & _LOW16_I) * _F_TWO_16
+    b = _f32((h & _LOW16_I) + _I1)
+    return (a + b) * _F_TWO_M32
 
 
 @helper
@@ -153,10 +189,10 @@ def normal_from_bits(hi, lo):
     u1 = (hi + 1) 2^-32 in (0, 1] sets the radius, lo the angle 2 pi lo / 2^32.
     All arithmetic is 32-bit, so a loop over this function vectorises with
     twice as many lanes as one that also hashes (64-bit lanes).
+
     """
-    u1 = _F(np.uint64(hi) + _ONE) * _F_TWO_M32
-    r = np.sqrt(_FM2 * log32(u1))
-    c, s = cos_sin_turn32(np.uint64(lo))
+    r = np.sqrt(_FM2 * log32(unit_open32(hi)))
+    c, s = cos_sin_turn32(lo)
     return r * c, r * s
 
 
