@@ -207,3 +207,73 @@ def row_step(n, N, pairs, drive_n, c, amp, z, u, limit):
         bad = bad | _step_cell(u, n, m, c, fx, fy, amp, z, limit)
     fx, fy = _cell_force(pairs, k, p, drive_n, zero, m0, m0, N - 1)
     return bad | _step_cell(u, n, m0, c, fx, fy, amp, z, limit)
+
+
+@helper
+def _predict_cell(u, n, m, c, fx, fy, f, w, ustar):
+    """Heun predictor of cell m: keep F(u) in f[0:2] and set u* = u + c F(u) + W."""
+    f[0, n, m] = fx
+    f[1, n, m] = fy
+    ustar[0, n, m] = u[0, n, m] + c * fx + w[0, n, m]
+    ustar[1, n, m] = u[1, n, m] + c * fy + w[1, n, m]
+
+
+@jit(inline="always")
+def row_predict(n, N, pairs, drive_n, c, u, f, w, ustar):
+    """Fused Heun predictor of row n: f[0:2, n] = F(u), u*[n] = u[n] + c F(u) + W[n], one pass.
+
+    ``pairs`` holds the bond forces at u of the pairs below and above row n (as for
+    :func:`row_force`); ``w`` (2, N, N) the noise increments.
+    """
+    k = n % 2
+    p = 1 - k
+    zero = drive_n - drive_n
+    m0 = np.int64(0)  # column 0 as a typed int: a literal 0 would compile the helpers a second time
+    if k == 1:
+        for m in range(N - 1):
+            fx, fy = _cell_force(pairs, k, p, drive_n, zero, m, m + 1, m)
+            _predict_cell(u, n, m, c, fx, fy, f, w, ustar)
+        m = N - 1
+        fx, fy = _cell_force(pairs, k, p, drive_n, zero, m, m0, m)
+        _predict_cell(u, n, m, c, fx, fy, f, w, ustar)
+    else:
+        for m in range(1, N):
+            fx, fy = _cell_force(pairs, k, p, drive_n, zero, m, m, m - 1)
+            _predict_cell(u, n, m, c, fx, fy, f, w, ustar)
+        fx, fy = _cell_force(pairs, k, p, drive_n, zero, m0, m0, N - 1)
+        _predict_cell(u, n, m0, c, fx, fy, f, w, ustar)
+
+
+@helper
+def _correct_cell(u, n, m, half, fx, fy, f, w, limit):
+    """Heun corrector of cell m: u += half (F(u) + F(u*)) + W; True when beyond ``limit``."""
+    x = u[0, n, m] + half * (f[0, n, m] + fx) + w[0, n, m]
+    y = u[1, n, m] + half * (f[1, n, m] + fy) + w[1, n, m]
+    u[0, n, m] = x
+    u[1, n, m] = y
+    return (not (abs(x) < limit)) | (not (abs(y) < limit))
+
+
+@jit(inline="always")
+def row_correct(n, N, pairs, drive_n, half, u, f, w, limit):
+    """Fused Heun corrector of row n: u[n] += half (F(u) + F(u*)) + W[n], one pass.
+
+    ``pairs`` holds the bond forces at u*, ``f[0:2]`` the forces at u from :func:`row_predict`.
+    Returns True when a new value is non-finite or beyond ``limit``.
+    """
+    k = n % 2
+    p = 1 - k
+    zero = drive_n - drive_n
+    m0 = np.int64(0)
+    bad = False
+    if k == 1:
+        for m in range(N - 1):
+            fx, fy = _cell_force(pairs, k, p, drive_n, zero, m, m + 1, m)
+            bad = bad | _correct_cell(u, n, m, half, fx, fy, f, w, limit)
+        fx, fy = _cell_force(pairs, k, p, drive_n, zero, N - 1, m0, N - 1)
+        return bad | _correct_cell(u, n, N - 1, half, fx, fy, f, w, limit)
+    for m in range(1, N):
+        fx, fy = _cell_force(pairs, k, p, drive_n, zero, m, m, m - 1)
+        bad = bad | _correct_cell(u, n, m, half, fx, fy, f, w, limit)
+    fx, fy = _cell_force(pairs, k, p, drive_n, zero, m0, m0, N - 1)
+    return bad | _correct_cell(u, n, m0, half, fx, fy, f, w, limit)

@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._jit import jit, pick
-from .bonds import pair_forces, row_force, row_step
+from .bonds import pair_forces, row_correct, row_force, row_predict, row_step
 from .counter_rng import hash_halves, normal_from_bits
 
 
@@ -143,15 +143,16 @@ def advance_heun(
     u* = u + dt/c0 F(u) + W;  u <- u + dt/(2 c0) (F(u) + F(u*)) + W.
 
     Same parameters as :func:`advance_euler`. Scratch per block: the predictor ``ustar``
-    (2, N, N), the forces at u and at u* ``f`` (4, N, N) and the noise increments ``w``
-    (2, N, N), whose rows at and beyond ``n_noise`` stay zero.
+    (2, N, N), the forces at u ``f`` (2, N, N) and the noise increments ``w`` (2, N, N), whose
+    rows at and beyond ``n_noise`` stay zero. The force sums are fused with the updates
+    (``row_predict``, ``row_correct``), so the forces at u* are never stored.
     """
     N = u.shape[2]
     half = dt_c0 / (dt_c0 + dt_c0) * dt_c0  # dt_c0 / 2 in u's dtype, exact
     zero = dt_c0 - dt_c0
     pairs = np.empty((2, 4, N), u.dtype)
     ustar = np.empty((2, N, N), u.dtype)
-    f = np.empty((4, N, N), u.dtype)
+    f = np.empty((2, N, N), u.dtype)
     w = np.zeros((2, N, N), u.dtype)
     bits = np.empty((2, N), np.uint32)
     z = np.empty((2, N), np.float32)
@@ -168,7 +169,6 @@ def advance_heun(
             _zero_plane(pairs, 1, zero)
             for n in range(N):
                 _pair_or_zero(ur, kap_r, rest_r, n, h, tiny, pairs)
-                row_force(n, N, pairs, drive[n], f, 0)
                 if n < n_noise:
                     row_noise(key, step, n, N, bits, z)
                     an = amp[n]
@@ -176,26 +176,18 @@ def advance_heun(
                         w[0, n, m] = an * z[0, m]
                         w[1, n, m] = an * z[1, m]
                 if n < n_mobile:
-                    for m in range(N):
-                        ustar[0, n, m] = ur[0, n, m] + dt_c0 * f[0, n, m] + w[0, n, m]
-                        ustar[1, n, m] = ur[1, n, m] + dt_c0 * f[1, n, m] + w[1, n, m]
+                    row_predict(n, N, pairs, drive[n], dt_c0, ur, f, w, ustar)
                 else:
                     for m in range(N):
                         ustar[0, n, m] = ur[0, n, m]
                         ustar[1, n, m] = ur[1, n, m]
-            # corrector: forces at u* into f[2:4], u <- u + dt/(2 c0) (F(u) + F(u*)) + W
+            # corrector: forces at u*, u <- u + dt/(2 c0) (F(u) + F(u*)) + W
             _zero_plane(pairs, 1, zero)
             bad = False
             for n in range(N):
                 _pair_or_zero(ustar, kap_r, rest_r, n, h, tiny, pairs)
-                row_force(n, N, pairs, drive[n], f, 2)
                 if n < n_mobile:
-                    for m in range(N):
-                        x = ur[0, n, m] + half * (f[0, n, m] + f[2, n, m]) + w[0, n, m]
-                        y = ur[1, n, m] + half * (f[1, n, m] + f[3, n, m]) + w[1, n, m]
-                        ur[0, n, m] = x
-                        ur[1, n, m] = y
-                        bad = bad | (not (abs(x) < limit)) | (not (abs(y) < limit))
+                    bad = bad | row_correct(n, N, pairs, drive[n], half, ur, f, w, limit)
             if bad:
                 status[r] = step
                 break
