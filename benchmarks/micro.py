@@ -4,7 +4,8 @@
 
 Prints, per element and best of ``--reps`` timings of an in-kernel loop over 128 elements:
 
-- the IEEE bound: ``1 / sqrt(x)`` (one square root and one division) in float64;
+- the IEEE bound: ``1 / sqrt(x)`` (one square root and one division) in float64, the
+  package's ``kernels.probes.sqrt_divide``, which ``membrane-nb bench`` reports too;
 - a float32-seeded reciprocal square root with one third-order correction (the rejected
   alternative of docs/performance.md), with its error in ulps against a correctly rounded
   reference (``decimal``, 50 digits);
@@ -22,6 +23,7 @@ import numpy as np
 
 from membrane_nb.kernels._jit import jit
 from membrane_nb.kernels.counter_rng import hash_halves, normal_from_bits
+from membrane_nb.kernels.probes import sqrt_divide
 from membrane_nb.kernels.step import row_noise
 
 _ONE32 = np.float32(1.0)
@@ -33,13 +35,6 @@ def rsqrt_seeded(x):
     y = np.float64(_ONE32 / np.sqrt(np.float32(x)))
     e = 1.0 - x * (y * y)
     return y + y * (e * (0.5 + 0.375 * e))
-
-
-@jit(cache=False)
-def _ieee(x, y, reps):
-    for _ in range(reps):
-        for i in range(x.shape[0]):
-            y[i] = 1.0 / np.sqrt(x[i])
 
 
 @jit(cache=False)
@@ -94,7 +89,7 @@ def main(argv=None) -> None:
     rng = np.random.default_rng(0)
     x = 1.0 + 0.1 * rng.standard_normal(n)
     y = np.empty(n)
-    ieee = _best(_ieee, (x, y), args.reps, n, args.repeat)
+    ieee = _best(sqrt_divide, (x, y), args.reps, n, args.repeat)
     seeded = _best(_seeded, (x, y), args.reps, n, args.repeat)
     print(f"1/sqrt(x), IEEE sqrt + divide (float64): {ieee:.2f} ns per element")
     print(f"1/sqrt(x), float32 seed + third-order correction: {seeded:.2f} ns per element")

@@ -13,7 +13,16 @@ from pathlib import Path
 
 import numba
 
-from membrane_nb.bench import compile_cost, machine, memory_ratio, run_cases, table, write_json
+from membrane_nb.bench import (
+    compile_cost,
+    machine,
+    memory_ratio,
+    paths_suite,
+    paths_table,
+    run_cases,
+    table,
+    write_json,
+)
 
 
 def suites(threads):
@@ -74,18 +83,23 @@ def main(argv=None) -> int:
     if args.tables_only:
         saved = json.loads((out / "throughput.json").read_text())
         results, m = saved["suites"], machine()  # the same machine
+        if saved.get("paths"):
+            results["paths"] = saved["paths"]
     else:
         results = {}
         for name, cases in suites(numba.config.NUMBA_NUM_THREADS).items():
             results[name] = run_cases(cases, seconds=1.2)
             print(f"## {name}\n\n{table(results[name])}\n", flush=True)
+        results["paths"] = paths_suite(seconds=1.2)
+        print(f"## paths\n\n{paths_table(results['paths'])}\n", flush=True)
         m = machine()
+    paths = results.pop("paths", None)
     comp = compile_cost()
     mem = [memory_ratio(64, 128, "euler"), memory_ratio(64, 128, "heun")]
     write_json(
         out / "throughput.json",
         [r for rows in results.values() for r in rows],
-        {"suites": results, "compile_seconds": comp, "memory": mem, "machine": m},
+        {"suites": results, "paths": paths, "compile_seconds": comp, "memory": mem, "machine": m},
     )
     plot(results["lattice size"], out / "throughput_vs_N.png")
     lines = [
@@ -95,6 +109,8 @@ def main(argv=None) -> int:
     ]
     for name, rows in results.items():
         lines += [f"### {name}", "", table(rows), ""]
+    if paths:
+        lines += ["### every path against LDM Euler (issue 16)", "", paths_table(paths), ""]
     lines += [
         "### compilation",
         "",

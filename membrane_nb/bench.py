@@ -3,8 +3,9 @@
 bond-updates/s = bonds x steps x realizations / wall seconds, compilation excluded (a warm-up call
 first, then the median of three timed calls of at least ``seconds / 4`` each). The NumPy baseline
 is the vectorised one-realization script a user would write (``np.bincount`` scatter), measured in
-the same run. ``membrane-nb bench`` runs :func:`quick_suite`; ``benchmarks/throughput.py`` runs the
-full suite and writes ``docs/performance.md``.
+the same run. ``membrane-nb bench`` runs :func:`quick_suite` and :func:`paths_suite`;
+``benchmarks/throughput.py`` runs the full suite and writes ``docs/performance_table.md``;
+``benchmarks/asv_bench`` exposes the same measurements to airspeed velocity.
 """
 
 from __future__ import annotations
@@ -16,11 +17,13 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 
 import numba
 import numpy as np
 
 from .dynamics import advance
+from .kernels.probes import sqrt_divide
 from .lattice import Lattice
 from .model import draw_disorder
 from .scene import load_scene
@@ -114,6 +117,149 @@ def numpy_rate(N: int = 128, precision: str = "float64", seconds: float = 0.5, e
         step()
         n += 1
     return lat.n_bonds * n / (time.perf_counter() - t0)
+
+
+def ieee_bound(n: int = 128, reps: int = 20_000, repeat: int = 5) -> float:
+    """Nanoseconds per element of a float64 loop of ``1 / sqrt(x)`` (best of ``repeat``).
+
+    One IEEE square root and one division, the two operations a float64 bond update cannot
+    avoid; 1e9 / this is the bond-updates/s that the divider alone allows one core.
+    """
+    x = 1.0 + 0.1 * np.random.default_rng(0).standard_normal(n)
+    y = np.empty(n)
+    sqrt_divide(x, y, 1)
+    best = np.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        sqrt_divide(x, y, reps)
+        best = min(best, time.perf_counter() - t0)
+    return best / (reps * n) * 1e9
+
+
+@dataclass(frozen=True)
+class Path:
+    """A kernel path measured as a ratio to LDM Euler (N = 128) in the same precision and run.
+
+    ``target`` is (float64, float32); ``upper`` means the ratio must stay at or below it.
+    """
+
+    name: str
+    label: str
+    case: dict
+    target: tuple[float, float]
+    upper: bool = False
+    why: str = ""
+
+
+# The paths of issue 16 (docs/performance.md, "Every path against LDM Euler"): 1 thread, R = 2,
+# N = 128 unless the path changes it; the reference is LDM Euler of the same precision.
+PATH_R = 2
+PATHS = (
+    Path("epsilon", "bond-length disorder, epsilon = 0.3", {"epsilon": 0.3}, (0.90, 0.90)),
+    Path("pm", "PM (noise on every cell)", {"drive": "pm"}, (0.70, 0.55)),
+    Path("heun", "Heun, per step", {"integrator": "heun"}, (0.50, 0.50)),
+    Path("n32", "N = 32 (per bond)", {"N": 32}, (0.85, 0.85)),
+    Path("n512", "N = 512 (per bond)", {"N": 512}, (1 / 0.85, 1 / 0.85), upper=True),
+)
+FLOAT32_TARGET = 3.5  # float32 / float64 LDM
+
+
+def _met(ratio: float, target: float, upper: bool) -> bool:
+    return ratio <= target if upper else ratio >= target
+
+
+def paths_suite(seconds: float = 0.8) -> dict:
+    """Every path of :data:`PATHS` as a ratio to LDM Euler, both precisions, in one run.
+
+    For each precision the reference (LDM Euler, N = 128, R = 2, 1 thread) is measured before
+    and after its paths, and each ratio is taken against the mean of the two (the spread is
+    reported as ``reference_drift``). Also measured in the same run: the NumPy baseline of each
+    precision and the IEEE square-root-plus-divide bound (:func:`ieee_bound`).
+
+    Returns
+    -------
+    dict
+        ``rows`` (one per path: ``rate`` and ``ratio`` per precision, ``target``, ``met``),
+        ``reference`` (bond-updates/s per precision), ``reference_drift``, ``float32_over_float64``,
+        ``numpy_baseline`` per precision, ``ieee_ns_per_bond`` and ``ieee_bound``.
+    """
+    precisions = ("float64", "float32")
+    reference, drift, rates = {}, {}, {p.name: {} for p in PATHS}
+    for prec in precisions:
+        before = kernel_rate(bench_scene(R=PATH_R, precision=prec), 1, seconds)
+        for p in PATHS:
+            rates[p.name][prec] = kernel_rate(bench_scene(R=PATH_R, precision=prec, **p.case), 1, seconds)
+        after = kernel_rate(bench_scene(R=PATH_R, precision=prec), 1, seconds)
+        reference[prec] = (before + after) / 2
+        drift[prec] = abs(after - before) / reference[prec]
+    rows = []
+    for p in PATHS:
+        ratio = {prec: rates[p.name][prec] / reference[prec] for prec in precisions}
+        target = dict(zip(precisions, p.target, strict=True))
+        rows.append(
+            {
+                "path": p.name,
+                "label": p.label,
+                "rate": rates[p.name],
+                "ratio": ratio,
+                "target": target,
+                "upper": p.upper,
+                "met": {prec: _met(ratio[prec], target[prec], p.upper) for prec in precisions},
+            }
+        )
+    ns = ieee_bound()
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    return {
+        "conditions": f"1 thread, R = {PATH_R}, N = 128 unless the path changes it; LDM, Euler, "
+        "kappa in [0.25, 0.75], sigma = 0.2, dt = 0.05",
+        "rows": rows,
+        "reference": reference,
+        "reference_drift": drift,
+        "float32_over_float64": reference["float32"] / reference["float64"],
+        "numpy_baseline": {prec: numpy_rate(128, prec, seconds=seconds / 2) for prec in precisions},
+        "ieee_ns_per_bond": ns,
+        "ieee_bound": 1e9 / ns,
+    }
+
+
+def paths_table(result: dict) -> str:
+    """The markdown table of :func:`paths_suite`: ratios, targets, absolute rates, bound and baseline."""
+
+    def target(t, upper):
+        return f"<= {t:.2f}" if upper else f">= {t:.2f}"
+
+    def cell(r, prec):
+        mark = "" if r["met"][prec] else " (missed)"
+        return f"{r['ratio'][prec]:.2f}{mark}"
+
+    lines = [
+        "| path | float64 | float32 | target float64 / float32 | float64 bond-updates/s | float32 bond-updates/s |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in result["rows"]:
+        t64, t32 = (target(r["target"][p], r["upper"]) for p in ("float64", "float32"))
+        tgt = t64 if t64 == t32 else f"{t64} / {t32}"
+        lines.append(
+            f"| {r['label']} | {cell(r, 'float64')} | {cell(r, 'float32')} | {tgt} | "
+            f"{r['rate']['float64']:.3g} | {r['rate']['float32']:.3g} |"
+        )
+    f = result["float32_over_float64"]
+    ref, base, drift = result["reference"], result["numpy_baseline"], result["reference_drift"]
+    lines.append(
+        f"| float32 / float64 LDM | {f:.2f}{'' if f >= FLOAT32_TARGET else ' (missed)'} | | "
+        f">= {FLOAT32_TARGET:.1f} | | |"
+    )
+    lines.append(f"| LDM Euler, N = 128 (the reference) | 1 | 1 | | {ref['float64']:.3g} | {ref['float32']:.3g} |")
+    lines.append(f"| NumPy baseline (one realization) | | | | {base['float64']:.3g} | {base['float32']:.3g} |")
+    lines += [
+        "",
+        f"Conditions: {result['conditions']}. The reference moved by {drift['float64']:.0%} (float64) and "
+        f"{drift['float32']:.0%} (float32) between its measurements before and after the paths. IEEE "
+        f"square root + divide: {result['ieee_ns_per_bond']:.2f} ns per element, a float64 bound of "
+        f"{result['ieee_bound']:.3g} bond-updates/s per core (LDM float64 reaches "
+        f"{ref['float64'] / result['ieee_bound']:.0%} of it).",
+    ]
+    return "\n".join(lines)
 
 
 def machine() -> dict:

@@ -97,7 +97,7 @@ def _parser() -> argparse.ArgumentParser:
     f = sub.add_parser("figures", help="draw the paper's panels that a run dataset supports (PNG)")
     f.add_argument("result", help="netCDF file written by membrane-nb run")
     f.add_argument("-o", "--output", default="figures", help="folder for the PNG files (default: figures)")
-    b = sub.add_parser("bench", help="measure kernel throughput (under a minute) and print the table")
+    b = sub.add_parser("bench", help="kernel throughput, and each path against LDM Euler (about a minute)")
     b.add_argument("--json", help="also write the results to this JSON file")
     w = sub.add_parser("sweep", help="run a parameter sweep into one labelled dataset (resumable)")
     w.add_argument("sweep", help="sweep YAML file")
@@ -238,18 +238,21 @@ def _sweep(args) -> int:
 
 
 def _bench(args) -> int:
-    from .bench import machine, quick_suite, table, write_json
+    from .bench import machine, paths_suite, paths_table, quick_suite, table, write_json
     from .files import check_output_file
 
     if args.json is not None:
         check_output_file(args.json, force=True, what="--json")
-    rows = quick_suite()
     m = machine()
     print(f"# {m['cpu']}, {m['threads']} threads; numba {m['numba']} ({m['parallelism']}); numpy {m['numpy']}")
     print("# N = 128, random kappa in [0.25, 0.75], dt = 0.05, one realization per thread; bond-updates/s")
-    print(table(rows))
+    rows = quick_suite()
+    print(table(rows), flush=True)
+    print("\n# every path as a ratio to LDM Euler of the same precision, measured in this run")
+    paths = paths_suite()
+    print(paths_table(paths))
     if args.json:
-        write_json(args.json, rows)
+        write_json(args.json, rows, {"paths": paths})
         print(f"wrote {args.json}")
     return 0
 

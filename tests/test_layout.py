@@ -34,7 +34,7 @@ ALLOWED = {
     "restart": {"checkpoint", "engine", "files", "io", "observables", "params", "scene"},
     "api": {"io", "scene", "params", "progress", "restart"},
     "sweep": {"engine", "files", "io", "memory", "observables", "params", "restart", "scene", "stats", "sweep"},
-    "bench": {"dynamics", "files", "lattice", "model", "scene", "state", "threads"},
+    "bench": {"dynamics", "files", "kernels", "lattice", "model", "scene", "state", "threads"},
     "cli": {
         "api",
         "bench",
