@@ -6,6 +6,11 @@ worktree), alternating, ``--repeats`` times each; the medians and their ratio ar
 drift from minute to minute, so only ratios measured side by side mean anything.
 
     python benchmarks/speed_vs_rev.py --rev HEAD~1
+    python benchmarks/speed_vs_rev.py --rev HEAD~1 --paths   # the paths of membrane-nb bench instead
+
+``--paths`` measures LDM Euler and every path of ``membrane_nb.bench.PATHS`` (this checkout's list)
+in both precisions on 1 thread with R = 2, and also prints each path's ratio to LDM Euler for both
+packages.
 """
 
 from __future__ import annotations
@@ -28,6 +33,18 @@ CASES = [
     {"precision": "float64", "drive": "ldm", "R": 1, "threads": 1, "integrator": "heun"},
     {"precision": "float64", "drive": "ldm", "R": 2, "threads": 2},
 ]
+
+
+def path_cases() -> list[dict]:
+    """LDM Euler and every path of ``membrane-nb bench``, both precisions, 1 thread, R = 2."""
+    from membrane_nb.bench import PATH_R, PATHS
+
+    return [
+        {"precision": prec, "R": PATH_R, "threads": 1, **case}
+        for prec in ("float64", "float32")
+        for case in [{}] + [p.case for p in PATHS]
+    ]
+
 
 RUNNER = """
 import json, sys
@@ -61,7 +78,10 @@ def main() -> int:
     ap.add_argument("--rev", default="HEAD", help="commit to compare with (default HEAD)")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--seconds", type=float, default=1.0, help="measuring time per call of kernel_rate")
+    ap.add_argument("--paths", action="store_true", help="the paths of membrane-nb bench (see above)")
     args = ap.parse_args()
+    cases = path_cases() if args.paths else CASES
+    medians = {}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         old = tmp / "old"
@@ -69,16 +89,26 @@ def main() -> int:
         try:
             print(f"| case | {args.rev} (bond-updates/s) | this checkout | ratio |")
             print("|---|---|---|---|")
-            for case in CASES:
+            for case in cases:
                 rates: dict[str, list[float]] = {"old": [], "new": []}
                 for _ in range(args.repeats):
                     rates["old"].append(_rate(old, dict(case), args.seconds, tmp / "cache-old"))
                     rates["new"].append(_rate(ROOT, dict(case), args.seconds, tmp / "cache-new"))
                 a, b = statistics.median(rates["old"]), statistics.median(rates["new"])
                 label = ", ".join(f"{k}={v}" for k, v in case.items())
+                medians[label] = (case, a, b)
                 print(f"| {label} | {a:.3g} | {b:.3g} | {b / a:.3f} |", flush=True)
         finally:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)], check=False)
+    if args.paths:
+        print(f"\n| path / LDM Euler | {args.rev} | this checkout |")
+        print("|---|---|---|")
+        ref = {c["precision"]: (a, b) for c, a, b in medians.values() if len(c) == 3}
+        for case, a, b in medians.values():
+            if len(case) > 3:
+                ra, rb = ref[case["precision"]]
+                extra = ", ".join(f"{k}={v}" for k, v in case.items() if k not in ("precision", "R", "threads"))
+                print(f"| {extra}, {case['precision']} | {a / ra:.3f} | {b / rb:.3f} |")
     return 0
 
 

@@ -121,9 +121,9 @@ BUGS: tuple[Bug, ...] = (
     # -- kernels ------------------------------------------------------------------------------
     Bug(
         "heun-corrector-is-euler",
-        "membrane_nb/kernels/step.py",
-        "x = ur[0, n, m] + half * (f[0, n, m] + f[2, n, m]) + w[0, n, m]",
-        "x = ur[0, n, m] + dt_c0 * f[0, n, m] + w[0, n, m]",
+        "membrane_nb/kernels/bonds.py",
+        "x = u[0, n, m] + half * (f[0, n, m] + fx) + w[0, n, m]",
+        "x = u[0, n, m] + (half + half) * f[0, n, m] + w[0, n, m]",
         "Heun's corrector reduced to an Euler step (x component)",
         ("tests/test_dynamics.py::test_kernel_matches_numpy_reference_with_noise",),
     ),
@@ -186,7 +186,9 @@ BUGS: tuple[Bug, ...] = (
     Bug(
         "divergence-unchecked",
         "membrane_nb/kernels/bonds.py",
+        "    y = u[1, n, m] + c * fy + scaled(amp, z, 1, m)\n    u[0, n, m] = x\n    u[1, n, m] = y\n"
         "    return (not (abs(x) < limit)) | (not (abs(y) < limit))\n",
+        "    y = u[1, n, m] + c * fy + scaled(amp, z, 1, m)\n    u[0, n, m] = x\n    u[1, n, m] = y\n"
         "    return False\n",
         "Euler never reports a non-finite or runaway cell",
         ("tests/test_failures.py",),
