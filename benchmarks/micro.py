@@ -4,7 +4,7 @@
 
 Prints, per element and best of ``--reps`` timings of an in-kernel loop over 128 elements:
 
-- the IEEE bound: ``1 / sqrt(x)`` (one square root and one division) in float64, the
+- the IEEE bound: ``1 / sqrt(x)`` (one square root and one division) in float64 and float32, the
   package's ``kernels.probes.sqrt_divide``, which ``membrane-nb bench`` reports too;
 - a float32-seeded reciprocal square root with one third-order correction (the rejected
   alternative of docs/performance.md), with its error in ulps against a correctly rounded
@@ -89,9 +89,11 @@ def main(argv=None) -> None:
     rng = np.random.default_rng(0)
     x = 1.0 + 0.1 * rng.standard_normal(n)
     y = np.empty(n)
-    ieee = _best(sqrt_divide, (x, y), args.reps, n, args.repeat)
+    ieee = _best(sqrt_divide, (x, y, 1.0), args.reps, n, args.repeat)
+    ieee32 = _best(sqrt_divide, (x.astype(np.float32), y.astype(np.float32), np.float32(1)), args.reps, n, args.repeat)
     seeded = _best(_seeded, (x, y), args.reps, n, args.repeat)
     print(f"1/sqrt(x), IEEE sqrt + divide (float64): {ieee:.2f} ns per element")
+    print(f"1/sqrt(x), IEEE sqrt + divide (float32): {ieee32:.2f} ns per element")
     print(f"1/sqrt(x), float32 seed + third-order correction: {seeded:.2f} ns per element")
     xs = np.concatenate([10 ** rng.uniform(-24, 16, 20_000), 1 + rng.uniform(-0.1, 0.1, 20_000)])
     ys = np.empty_like(xs)

@@ -3,11 +3,11 @@
     python benchmarks/scene_times.py --rev HEAD~3 [--scenes fig3-heterogeneous fig4-eps015]
 
 For each scene, ``membrane-nb run SCENE`` runs in a fresh process with the package of REV (a git
-worktree) and with this checkout's, one after the other, each with its own numba cache warmed by a
-first untimed run of the same scene shrunk to N = 8. Printed per scene and package: the run's wall
-seconds (``stats_wall_seconds`` of the dataset: stepping, observing and writing, imports and
-compilation excluded), its kernel seconds, its bond-updates (bonds x steps x realizations) and
-nanoseconds of wall time per bond-update. Scenes of one size should cost the same per
+worktree) and with this checkout's, one after the other (alternating which goes first), each
+package with its own numba cache. Printed per scene and package: the run's seconds (the dataset's
+``stats_wall_seconds`` less ``stats_compile_seconds``: stepping, observing and writing, with
+imports and compilation excluded), its kernel seconds, its bond-updates (bonds x steps x
+realizations) and nanoseconds of run time per bond-update. Scenes of one size should cost the same per
 bond-update; the last column compares each scene with fig3-heterogeneous.
 Takes about twice the time of ``make reproduce``'s runs.
 """
@@ -31,19 +31,18 @@ import json, sys
 import xarray as xr
 import membrane_nb
 from membrane_nb.cli import main
-scene, out, shrink = sys.argv[1], sys.argv[2], sys.argv[3] == "1"
-args = ["run", scene, "-o", out, "--force"] + (["--set", "model.N=8", "--set", "run.t_end=1"] if shrink else [])
-rc = main(args)
+scene, out = sys.argv[1], sys.argv[2]
+rc = main(["run", scene, "-o", out, "--force"])
 with xr.open_dataset(out) as ds:
     a = {k[6:]: float(v) for k, v in ds.attrs.items() if k.startswith("stats_")}
 print(json.dumps({"rc": rc, "file": membrane_nb.__file__, **a}))
 """
 
 
-def _run(tree: Path, scene: str, tmp: Path, cache: Path, shrink: bool) -> dict:
+def _run(tree: Path, scene: str, tmp: Path, cache: Path) -> dict:
     env = {**os.environ, "PYTHONPATH": str(tree), "NUMBA_CACHE_DIR": str(cache)}
     p = subprocess.run(
-        [sys.executable, "-c", RUNNER, scene, str(tmp / "x.nc"), "1" if shrink else "0"],
+        [sys.executable, "-c", RUNNER, scene, str(tmp / "x.nc")],
         env=env,
         capture_output=True,
         text=True,
@@ -55,6 +54,7 @@ def _run(tree: Path, scene: str, tmp: Path, cache: Path, shrink: bool) -> dict:
     if not out["file"].startswith(str(tree)):
         raise SystemExit(f"imported {out['file']}, not the package in {tree}")
     out["bond_updates"] = out["bond_updates_per_second"] * out["kernel_seconds"]
+    out["run_seconds"] = out["wall_seconds"] - out["compile_seconds"]
     return out
 
 
@@ -72,19 +72,18 @@ def main() -> int:
             for i, scene in enumerate(args.scenes):
                 trees = [("old", old), ("new", ROOT)]
                 for label, tree in trees if i % 2 == 0 else trees[::-1]:
-                    _run(tree, scene, tmp, tmp / f"cache-{label}", shrink=True)
-                    rows[scene, label] = _run(tree, scene, tmp, tmp / f"cache-{label}", shrink=False)
+                    rows[scene, label] = _run(tree, scene, tmp, tmp / f"cache-{label}")
                 a, b = rows[scene, "old"], rows[scene, "new"]
                 print(
-                    f"{scene}: {args.rev} {a['wall_seconds']:.2f} s, this checkout {b['wall_seconds']:.2f} s "
-                    f"({b['wall_seconds'] / a['wall_seconds']:.2f}x)",
+                    f"{scene}: {args.rev} {a['run_seconds']:.2f} s, this checkout {b['run_seconds']:.2f} s "
+                    f"({b['run_seconds'] / a['run_seconds']:.2f}x)",
                     flush=True,
                 )
         finally:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)], check=False)
     print()
     print(
-        f"| scene | bond-updates | {args.rev}: wall s | kernel s | ns per bond-update | this checkout: wall s "
+        f"| scene | bond-updates | {args.rev}: run s | kernel s | ns per bond-update | this checkout: run s "
         f"| kernel s | ns per bond-update | new / old | ns per bond-update vs {REFERENCE} (old, new) |"
     )
     print("|---|---|---|---|---|---|---|---|---|---|")
@@ -93,11 +92,11 @@ def main() -> int:
         per = {}
         for label in ("old", "new"):
             r = rows[scene, label]
-            per[label] = r["wall_seconds"] / r["bond_updates"] * 1e9
-            cells += [f"{r['wall_seconds']:.2f}", f"{r['kernel_seconds']:.2f}", f"{per[label]:.2f}"]
-        cells.append(f"{rows[scene, 'new']['wall_seconds'] / rows[scene, 'old']['wall_seconds']:.2f}")
+            per[label] = r["run_seconds"] / r["bond_updates"] * 1e9
+            cells += [f"{r['run_seconds']:.2f}", f"{r['kernel_seconds']:.2f}", f"{per[label]:.2f}"]
+        cells.append(f"{rows[scene, 'new']['run_seconds'] / rows[scene, 'old']['run_seconds']:.2f}")
         if (REFERENCE, "old") in rows:
-            ref = {k: rows[REFERENCE, k]["wall_seconds"] / rows[REFERENCE, k]["bond_updates"] * 1e9 for k in per}
+            ref = {k: rows[REFERENCE, k]["run_seconds"] / rows[REFERENCE, k]["bond_updates"] * 1e9 for k in per}
             cells.append(f"{per['old'] / ref['old']:.2f}, {per['new'] / ref['new']:.2f}")
         else:
             cells.append("")

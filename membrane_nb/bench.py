@@ -119,19 +119,21 @@ def numpy_rate(N: int = 128, precision: str = "float64", seconds: float = 0.5, e
     return lat.n_bonds * n / (time.perf_counter() - t0)
 
 
-def ieee_bound(n: int = 128, reps: int = 20_000, repeat: int = 5) -> float:
-    """Nanoseconds per element of a float64 loop of ``1 / sqrt(x)`` (best of ``repeat``).
+def ieee_bound(precision: str = "float64", n: int = 128, reps: int = 20_000, repeat: int = 5) -> float:
+    """Nanoseconds per element of a loop of ``1 / sqrt(x)`` in ``precision`` (best of ``repeat``).
 
-    One IEEE square root and one division, the two operations a float64 bond update cannot
-    avoid; 1e9 / this is the bond-updates/s that the divider alone allows one core.
+    One IEEE square root and one division, the two operations a bond update cannot avoid;
+    1e9 / this is the bond-updates/s that the divider alone allows one core.
     """
-    x = 1.0 + 0.1 * np.random.default_rng(0).standard_normal(n)
-    y = np.empty(n)
-    sqrt_divide(x, y, 1)
+    d = np.dtype(precision)
+    x = (1.0 + 0.1 * np.random.default_rng(0).standard_normal(n)).astype(d)
+    y = np.empty(n, d)
+    one = d.type(1)
+    sqrt_divide(x, y, one, 1)
     best = np.inf
     for _ in range(repeat):
         t0 = time.perf_counter()
-        sqrt_divide(x, y, reps)
+        sqrt_divide(x, y, one, reps)
         best = min(best, time.perf_counter() - t0)
     return best / (reps * n) * 1e9
 
@@ -181,7 +183,7 @@ def paths_suite(seconds: float = 0.8) -> dict:
     dict
         ``rows`` (one per path: ``rate`` and ``ratio`` per precision, ``target``, ``met``),
         ``reference`` (bond-updates/s per precision), ``reference_drift``, ``float32_over_float64``,
-        ``numpy_baseline`` per precision, ``ieee_ns_per_bond`` and ``ieee_bound``.
+        ``numpy_baseline``, ``ieee_ns_per_bond`` and ``ieee_bound`` per precision.
     """
     precisions = ("float64", "float32")
     reference, drift, rates = {}, {}, {p.name: {} for p in PATHS}
@@ -207,7 +209,7 @@ def paths_suite(seconds: float = 0.8) -> dict:
                 "met": {prec: _met(ratio[prec], target[prec], p.upper) for prec in precisions},
             }
         )
-    ns = ieee_bound()
+    ns = {prec: ieee_bound(prec) for prec in precisions}
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
     return {
         "conditions": f"1 thread, R = {PATH_R}, N = 128 unless the path changes it; LDM, Euler, "
@@ -218,7 +220,7 @@ def paths_suite(seconds: float = 0.8) -> dict:
         "float32_over_float64": reference["float32"] / reference["float64"],
         "numpy_baseline": {prec: numpy_rate(128, prec, seconds=seconds / 2) for prec in precisions},
         "ieee_ns_per_bond": ns,
-        "ieee_bound": 1e9 / ns,
+        "ieee_bound": {prec: 1e9 / v for prec, v in ns.items()},
     }
 
 
@@ -251,13 +253,17 @@ def paths_table(result: dict) -> str:
     )
     lines.append(f"| LDM Euler, N = 128 (the reference) | 1 | 1 | | {ref['float64']:.3g} | {ref['float32']:.3g} |")
     lines.append(f"| NumPy baseline (one realization) | | | | {base['float64']:.3g} | {base['float32']:.3g} |")
+    ns, bound = result["ieee_ns_per_bond"], result["ieee_bound"]
+    lines.append(
+        f"| IEEE sqrt + divide bound (one core) | {ref['float64'] / bound['float64']:.0%} of it | "
+        f"{ref['float32'] / bound['float32']:.0%} of it | | {bound['float64']:.3g} | {bound['float32']:.3g} |"
+    )
     lines += [
         "",
         f"Conditions: {result['conditions']}. The reference moved by {drift['float64']:.0%} (float64) and "
-        f"{drift['float32']:.0%} (float32) between its measurements before and after the paths. IEEE "
-        f"square root + divide: {result['ieee_ns_per_bond']:.2f} ns per element, a float64 bound of "
-        f"{result['ieee_bound']:.3g} bond-updates/s per core (LDM float64 reaches "
-        f"{ref['float64'] / result['ieee_bound']:.0%} of it).",
+        f"{drift['float32']:.0%} (float32) between its measurements before and after the paths. The bound "
+        f"is a loop of 1 / sqrt(x): {ns['float64']:.2f} ns (float64) and {ns['float32']:.2f} ns (float32) per "
+        f"element, a float32 / float64 ratio of {ns['float64'] / ns['float32']:.2f} for the divider alone.",
     ]
     return "\n".join(lines)
 

@@ -35,8 +35,8 @@ def _result(ratios64, ratios32, f32=2.0):
         "reference_drift": {"float64": 0.01, "float32": 0.02},
         "float32_over_float64": f32,
         "numpy_baseline": {"float64": 1e7, "float32": 1e7},
-        "ieee_ns_per_bond": 2.5,
-        "ieee_bound": 4e8,
+        "ieee_ns_per_bond": {"float64": 2.5, "float32": 1.25},
+        "ieee_bound": {"float64": 4e8, "float32": 8e8},
     }
 
 
@@ -63,7 +63,9 @@ def test_a_ratio_below_a_lower_target_or_above_an_upper_one_is_marked_missed():
     assert "1.20 (missed) | 1.17 | <= 1.18 |" in lines["N = 512 (per bond)"]
     assert "3.60 |" in lines["float32 / float64 LDM"] and "missed" not in lines["float32 / float64 LDM"]
     assert "1e+07" in lines["NumPy baseline (one realization)"]
-    assert "4e+08 bond-updates/s" in bench.paths_table(res)
+    bound = lines["IEEE sqrt + divide bound (one core)"]
+    assert "| 25% of it | 25% of it |" in bound and "4e+08 | 8e+08 |" in bound
+    assert "ratio of 2.00 for the divider alone" in bench.paths_table(res)
 
 
 def test_the_asv_suite_times_the_same_paths_as_membrane_nb_bench():

@@ -12,12 +12,13 @@ from ._jit import jit
 
 
 @jit
-def sqrt_divide(x, y, reps):
-    """y[i] = 1 / sqrt(x[i]), ``reps`` times over a 1-D float64 array (IEEE sqrt and divide).
+def sqrt_divide(x, y, one, reps):
+    """y[i] = one / sqrt(x[i]), ``reps`` times over a 1-D array (IEEE sqrt and divide).
 
     One bond update needs one square root and one division; this loop has nothing else, so its
-    time per element is the bound that the divider puts on a float64 bond loop.
+    time per element is the bound that the divider puts on a bond loop of x's dtype (``one`` is
+    1 in that dtype, so that float32 stays float32).
     """
     for _ in range(reps):
         for i in range(x.shape[0]):
-            y[i] = 1.0 / np.sqrt(x[i])
+            y[i] = one / np.sqrt(x[i])
