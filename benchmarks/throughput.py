@@ -2,7 +2,7 @@
 
     python benchmarks/throughput.py [--out docs]
 
-Takes 3-5 minutes on 2 cores. ``membrane-nb bench`` is the quick version.
+Takes 4-6 minutes on 2 cores. ``membrane-nb bench`` is the quick version.
 """
 
 from __future__ import annotations

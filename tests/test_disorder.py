@@ -212,7 +212,7 @@ def test_rest_lengths_are_distances_between_shifted_equilibrium_positions(N, a0)
 def test_per_bond_arrays_are_c_contiguous_in_the_disorder_and_the_state(precision):
     """The kernels index a realization's bonds as one contiguous block; a layout with the
     realizations fastest (what NumPy's broadcasting gave the rest lengths once) made the epsilon
-    path 1.6x (float64) to 2.7x (float32) slower for two or more realizations, with equal numbers."""
+    path 1.6x (float64) to 2.6x (float32) slower for two or more realizations, with equal numbers."""
     from membrane_nb.state import init_state
 
     d = _disorder(6, [0, 3, 5], epsilon=0.1, delta=0.01)

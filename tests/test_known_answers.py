@@ -27,7 +27,7 @@ import struct
 import numpy as np
 import pytest
 
-from membrane_nb.kernels._jit import jit, kernel_errstate
+from membrane_nb.kernels._jit import jit, jit_disabled, kernel_errstate
 from membrane_nb.kernels.counter_rng import fill_uniform, hash64, normal_from_bits
 from membrane_nb.rng import Stream, stream_key
 
@@ -251,6 +251,7 @@ def test_zeros_of_the_construction():
         assert a == pytest.approx(_ref_normal_from_bits(hi, 0)[0], abs=_normal_tolerance(a))
 
 
+@pytest.mark.skipif(jit_disabled(), reason="2^32 iterations need the JIT")
 def test_the_radius_uniform_is_the_correctly_rounded_float32_of_hi_plus_one_for_every_hi():
     """``unit_open32`` builds float32(hi + 1) from two exact halves; compare it with the direct
     (correctly rounded) conversion of the 64-bit integer hi + 1 for all 2^32 values of hi."""

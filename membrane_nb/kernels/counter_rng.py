@@ -147,7 +147,7 @@ def cos_sin_turn32(k):
     [0, pi/2) within it, evaluated as pi/4 + psi with |psi| <= pi/4. Every
     integer is converted to float32 from an int32 (``_f32``).
     """
-    kk = np.int32(k)  # the same 32 bits
+    kk = np.int32(np.uint32(k))  # the same 32 bits
     swap = (kk >> _I30) & _I1
     flip = np.int32(np.uint32(k) >> _U31)
     psi = (_f32(kk & _LOW30_I) * _F_TWO_M30 - _FH) * _F_PI_2
@@ -176,7 +176,7 @@ def unit_open32(hi):
     conversion from a 64-bit integer has no AVX2 instruction and cost 14 % of
     the transform.
     """
-    h = np.int32(hi)  # the same 32 bits
+    h = np.int32(np.uint32(hi))  # the same 32 bits
     a = _f32((h >> _I16) & _LOW16_I) * _F_TWO_16
     b = _f32((h & _LOW16_I) + _I1)
     return (a + b) * _F_TWO_M32
@@ -184,12 +184,11 @@ def unit_open32(hi):
 
 @helper
 def normal_from_bits(hi, lo):
-    """Two standard normals (float32) by Box-Muller from two 32-bit integers (any integer type).
+    """Two standard normals (float32) by Box-Muller from two integers in [0, 2^32).
 
     u1 = (hi + 1) 2^-32 in (0, 1] sets the radius, lo the angle 2 pi lo / 2^32.
     All arithmetic is 32-bit, so a loop over this function vectorises with
     twice as many lanes as one that also hashes (64-bit lanes).
-
     """
     r = np.sqrt(_FM2 * log32(unit_open32(hi)))
     c, s = cos_sin_turn32(lo)
