@@ -214,8 +214,8 @@ def _predict_cell(u, n, m, c, fx, fy, f, w, ustar):
     """Heun predictor of cell m: keep F(u) in f[0:2] and set u* = u + c F(u) + W."""
     f[0, n, m] = fx
     f[1, n, m] = fy
-    ustar[0, n, m] = u[0, n, m] + c * fx + pick3(w, 0, n, m)
-    ustar[1, n, m] = u[1, n, m] + c * fy + pick3(w, 1, n, m)
+    ustar[0, n, m] = u[0, n, m] + c * fx + w[0, n, m]
+    ustar[1, n, m] = u[1, n, m] + c * fy + w[1, n, m]
 
 
 @jit(inline="always")
@@ -223,8 +223,7 @@ def row_predict(n, N, pairs, drive_n, c, u, f, w, ustar):
     """Fused Heun predictor of row n: f[0:2, n] = F(u), u*[n] = u[n] + c F(u) + W[n], one pass.
 
     ``pairs`` holds the bond forces at u of the pairs below and above row n (as for
-    :func:`row_force`); ``w`` (2, n_noise, N) the noise increments, or the scalar 0 for a row
-    without noise (added all the same, so that the sum is rounded as with a stored zero).
+    :func:`row_force`); ``w`` (2, N, N) the noise increments.
     """
     k = n % 2
     p = 1 - k
@@ -248,8 +247,8 @@ def row_predict(n, N, pairs, drive_n, c, u, f, w, ustar):
 @helper
 def _correct_cell(u, n, m, half, fx, fy, f, w, limit):
     """Heun corrector of cell m: u += half (F(u) + F(u*)) + W; True when beyond ``limit``."""
-    x = u[0, n, m] + half * (f[0, n, m] + fx) + pick3(w, 0, n, m)
-    y = u[1, n, m] + half * (f[1, n, m] + fy) + pick3(w, 1, n, m)
+    x = u[0, n, m] + half * (f[0, n, m] + fx) + w[0, n, m]
+    y = u[1, n, m] + half * (f[1, n, m] + fy) + w[1, n, m]
     u[0, n, m] = x
     u[1, n, m] = y
     return (not (abs(x) < limit)) | (not (abs(y) < limit))

@@ -143,9 +143,9 @@ def advance_heun(
     u* = u + dt/c0 F(u) + W;  u <- u + dt/(2 c0) (F(u) + F(u*)) + W.
 
     Same parameters as :func:`advance_euler`. Scratch per block: the predictor ``ustar``
-    (2, N, N), the forces at u ``f`` (2, N, N) and the noise increments ``w`` (2, n_noise, N) of
-    the noisy rows; rows without noise add a scalar zero instead. The force sums are fused with
-    the updates (``row_predict``, ``row_correct``), so the forces at u* are never stored.
+    (2, N, N), the forces at u ``f`` (2, N, N) and the noise increments ``w`` (2, N, N), whose
+    rows at and beyond ``n_noise`` stay zero. The force sums are fused with the updates
+    (``row_predict``, ``row_correct``), so the forces at u* are never stored.
     """
     N = u.shape[2]
     half = dt_c0 / (dt_c0 + dt_c0) * dt_c0  # dt_c0 / 2 in u's dtype, exact
@@ -153,7 +153,7 @@ def advance_heun(
     pairs = np.empty((2, 4, N), u.dtype)
     ustar = np.empty((2, N, N), u.dtype)
     f = np.empty((2, N, N), u.dtype)
-    w = np.empty((2, n_noise, N), u.dtype)
+    w = np.zeros((2, N, N), u.dtype)
     bits = np.empty((2, N), np.uint32)
     z = np.empty((2, N), np.float32)
     for r in range(r0, r1):
@@ -176,10 +176,7 @@ def advance_heun(
                         w[0, n, m] = an * z[0, m]
                         w[1, n, m] = an * z[1, m]
                 if n < n_mobile:
-                    if n < n_noise:
-                        row_predict(n, N, pairs, drive[n], dt_c0, ur, f, w, ustar)
-                    else:
-                        row_predict(n, N, pairs, drive[n], dt_c0, ur, f, zero, ustar)
+                    row_predict(n, N, pairs, drive[n], dt_c0, ur, f, w, ustar)
                 else:
                     for m in range(N):
                         ustar[0, n, m] = ur[0, n, m]
@@ -190,10 +187,7 @@ def advance_heun(
             for n in range(N):
                 _pair_or_zero(ustar, kap_r, rest_r, n, h, tiny, pairs)
                 if n < n_mobile:
-                    if n < n_noise:
-                        bad = bad | row_correct(n, N, pairs, drive[n], half, ur, f, w, limit)
-                    else:
-                        bad = bad | row_correct(n, N, pairs, drive[n], half, ur, f, zero, limit)
+                    bad = bad | row_correct(n, N, pairs, drive[n], half, ur, f, w, limit)
             if bad:
                 status[r] = step
                 break

@@ -122,8 +122,8 @@ BUGS: tuple[Bug, ...] = (
     Bug(
         "heun-corrector-is-euler",
         "membrane_nb/kernels/bonds.py",
-        "x = u[0, n, m] + half * (f[0, n, m] + fx) + pick3(w, 0, n, m)",
-        "x = u[0, n, m] + (half + half) * f[0, n, m] + pick3(w, 0, n, m)",
+        "x = u[0, n, m] + half * (f[0, n, m] + fx) + w[0, n, m]",
+        "x = u[0, n, m] + (half + half) * f[0, n, m] + w[0, n, m]",
         "Heun's corrector reduced to an Euler step (x component)",
         ("tests/test_dynamics.py::test_kernel_matches_numpy_reference_with_noise",),
     ),
