@@ -5,7 +5,8 @@
 Prints, per element and best of ``--reps`` timings of an in-kernel loop over 128 elements:
 
 - the IEEE bound: ``1 / sqrt(x)`` (one square root and one division) in float64 and float32, the
-  package's ``kernels.probes.sqrt_divide``, which ``membrane-nb bench`` reports too;
+  package's ``bench.ieee_bound`` (``kernels.probes.sqrt_divide``), which ``membrane-nb bench``
+  reports too;
 - a float32-seeded reciprocal square root with one third-order correction (the rejected
   alternative of docs/performance.md), with its error in ulps against a correctly rounded
   reference (``decimal``, 50 digits);
@@ -21,9 +22,9 @@ from decimal import Decimal, getcontext
 
 import numpy as np
 
+from membrane_nb.bench import ieee_bound
 from membrane_nb.kernels._jit import jit
 from membrane_nb.kernels.counter_rng import hash_halves, normal_from_bits
-from membrane_nb.kernels.probes import sqrt_divide
 from membrane_nb.kernels.step import row_noise
 
 _ONE32 = np.float32(1.0)
@@ -89,8 +90,8 @@ def main(argv=None) -> None:
     rng = np.random.default_rng(0)
     x = 1.0 + 0.1 * rng.standard_normal(n)
     y = np.empty(n)
-    ieee = _best(sqrt_divide, (x, y, 1.0), args.reps, n, args.repeat)
-    ieee32 = _best(sqrt_divide, (x.astype(np.float32), y.astype(np.float32), np.float32(1)), args.reps, n, args.repeat)
+    ieee = ieee_bound("float64", n, args.reps, args.repeat)
+    ieee32 = ieee_bound("float32", n, args.reps, args.repeat)
     seeded = _best(_seeded, (x, y), args.reps, n, args.repeat)
     print(f"1/sqrt(x), IEEE sqrt + divide (float64): {ieee:.2f} ns per element")
     print(f"1/sqrt(x), IEEE sqrt + divide (float32): {ieee32:.2f} ns per element")

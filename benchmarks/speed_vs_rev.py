@@ -103,11 +103,15 @@ def main() -> int:
     if args.paths:
         print(f"\n| path / LDM Euler | {args.rev} | this checkout |")
         print("|---|---|---|")
-        ref = {c["precision"]: (a, b) for c, a, b in medians.values() if len(c) == 3}
+
+        def path(case):  # what the case changes besides precision, R and threads; {} for LDM Euler
+            return {k: v for k, v in case.items() if k not in ("precision", "R", "threads")}
+
+        ref = {c["precision"]: (a, b) for c, a, b in medians.values() if not path(c)}
         for case, a, b in medians.values():
-            if len(case) > 3:
+            if path(case):
                 ra, rb = ref[case["precision"]]
-                extra = ", ".join(f"{k}={v}" for k, v in case.items() if k not in ("precision", "R", "threads"))
+                extra = ", ".join(f"{k}={v}" for k, v in path(case).items())
                 print(f"| {extra}, {case['precision']} | {a / ra:.3f} | {b / rb:.3f} |")
     return 0
 

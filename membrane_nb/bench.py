@@ -150,7 +150,6 @@ class Path:
     case: dict
     target: tuple[float, float]
     upper: bool = False
-    why: str = ""
 
 
 # The paths of issue 16 (docs/performance.md, "Every path against LDM Euler"): 1 thread, R = 2,

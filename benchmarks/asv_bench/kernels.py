@@ -7,19 +7,15 @@ Each ``time_steps`` call advances the bench scene (``membrane_nb.bench.bench_sce
 kappa in [0.25, 0.75], sigma = 0.2, dt = 0.05) with one path changed by a fixed number of steps,
 about 2e7 bond-updates, on one thread, R = 2: the workload of ``membrane-nb bench``'s path table.
 Compilation is excluded (``setup`` steps twice first). Only long-standing public functions are
-used (``bench_scene``, ``init_state``, ``advance``), so the suite runs against older commits too.
+used (``bench_scene``, ``compile_cost``, ``init_state``, ``advance``), so the suite runs against older
+commits too.
 """
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-import tempfile
-
 import numba
 
-from membrane_nb.bench import bench_scene
+from membrane_nb.bench import bench_scene, compile_cost
 from membrane_nb.dynamics import advance
 from membrane_nb.state import init_state
 
@@ -59,14 +55,7 @@ class KernelPaths:
 
 def track_compile_cold_seconds():
     """Seconds of the first ``advance`` in a fresh process with an empty numba cache (import included)."""
-    code = (
-        "import time; t0 = time.perf_counter(); import membrane_nb.bench as b; "
-        "s = b.init_state(b.bench_scene(N=16)); b.advance(s, 1); print(time.perf_counter() - t0)"
-    )
-    with tempfile.TemporaryDirectory() as cache:
-        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
-        p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
-    return float(p.stdout.strip().splitlines()[-1])
+    return compile_cost()["cold"]
 
 
 track_compile_cold_seconds.unit = "seconds"
