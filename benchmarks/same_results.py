@@ -22,6 +22,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from _worktree import checkout  # benchmarks/_worktree.py, beside this script
+
 ROOT = Path(__file__).resolve().parents[1]
 
 # names an older version of a run dataset used, with the names of this one (CHANGELOG.md, "Names"):
@@ -105,13 +107,7 @@ def main() -> int:
     failed = 0
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        old_tree = tmp / "old"
-        subprocess.run(
-            ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(old_tree), args.rev],
-            check=True,
-            capture_output=True,
-        )
-        try:
+        with checkout(args.rev, tmp / "old") as old_tree:
             for scene in scenes:
                 if Path(scene).is_file():  # the runs happen in a temporary folder
                     scene = str(Path(scene).resolve())
@@ -125,8 +121,6 @@ def main() -> int:
                 print(f"{scene:20s} {status}" + (f"; metadata: {'; '.join(attrs)}" if attrs else ""))
                 for v in values:
                     print(f"    {v}")
-        finally:
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old_tree)], check=False)
     return 1 if failed else 0
 
 

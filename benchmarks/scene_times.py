@@ -22,6 +22,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from _worktree import checkout  # benchmarks/_worktree.py, beside this script
+
 ROOT = Path(__file__).resolve().parents[1]
 SCENES = ["fig2-ldm", "fig2-pm", "fig3-homogeneous", "fig3-heterogeneous", "fig4-eps015", "fig4-eps045", "fig5-swirls"]
 REFERENCE = "fig3-heterogeneous"
@@ -65,10 +67,8 @@ def main() -> int:
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        old = tmp / "old"
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(old), args.rev], check=True)
-        try:
-            rows = {}
+        rows = {}
+        with checkout(args.rev, tmp / "old") as old:
             for i, scene in enumerate(args.scenes):
                 trees = [("old", old), ("new", ROOT)]
                 for label, tree in trees if i % 2 == 0 else trees[::-1]:
@@ -79,8 +79,6 @@ def main() -> int:
                     f"({b['run_seconds'] / a['run_seconds']:.2f}x)",
                     flush=True,
                 )
-        finally:
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)], check=False)
     print()
     print(
         f"| scene | bond-updates | {args.rev}: run s | kernel s | ns per bond-update | this checkout: run s "

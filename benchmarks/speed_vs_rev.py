@@ -24,6 +24,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from _worktree import checkout  # benchmarks/_worktree.py, beside this script
+
 ROOT = Path(__file__).resolve().parents[1]
 
 CASES = [
@@ -84,9 +86,7 @@ def main() -> int:
     medians = {}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        old = tmp / "old"
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(old), args.rev], check=True)
-        try:
+        with checkout(args.rev, tmp / "old") as old:
             print(f"| case | {args.rev} (bond-updates/s) | this checkout | ratio |")
             print("|---|---|---|---|")
             for case in cases:
@@ -98,8 +98,6 @@ def main() -> int:
                 label = ", ".join(f"{k}={v}" for k, v in case.items())
                 medians[label] = (case, a, b)
                 print(f"| {label} | {a:.3g} | {b:.3g} | {b / a:.3f} |", flush=True)
-        finally:
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)], check=False)
     if args.paths:
         print(f"\n| path / LDM Euler | {args.rev} | this checkout |")
         print("|---|---|---|")
