@@ -11,6 +11,10 @@ drift from minute to minute, so only ratios measured side by side mean anything.
 ``--paths`` measures LDM Euler and every path of ``membrane_nb.bench.PATHS`` (this checkout's list)
 in both precisions on 1 thread with R = 2, and also prints each path's ratio to LDM Euler for both
 packages.
+
+``--compile`` times the first ``advance`` of an N = 16 bench scene in a fresh process instead
+(imports included, as ``bench.compile_cost``), for the Euler and the Heun kernel: cold (an empty
+numba cache) and then from that cache, the two packages alternating ``--repeats`` times.
 """
 
 from __future__ import annotations
@@ -59,20 +63,44 @@ print(json.dumps({"rate": b.kernel_rate(scene, threads, seconds=float(sys.argv[2
 """
 
 
-def _rate(tree: Path, case: dict, seconds: float, cache: Path) -> float:
+COMPILE = """
+import json, sys, time
+t0 = time.perf_counter()
+import membrane_nb, membrane_nb.bench as b
+s = b.init_state(b.bench_scene(N=16, integrator=sys.argv[1]))
+b.advance(s, 1)
+print(json.dumps({"seconds": time.perf_counter() - t0, "file": membrane_nb.__file__}))
+"""
+
+
+def _child(tree: Path, code: str, args: list[str], cache: Path) -> dict:
+    """Run ``code`` with the package of ``tree`` and the numba cache ``cache``; its last JSON line."""
     env = {**os.environ, "PYTHONPATH": str(tree), "NUMBA_CACHE_DIR": str(cache)}
     p = subprocess.run(
-        [sys.executable, "-c", RUNNER, json.dumps(case), str(seconds)],
-        env=env,
-        capture_output=True,
-        text=True,
-        cwd=cache.parent,
-        check=True,
+        [sys.executable, "-c", code, *args], env=env, capture_output=True, text=True, cwd=cache.parent, check=True
     )
     out = json.loads(p.stdout.strip().splitlines()[-1])
     if not out["file"].startswith(str(tree)):
         raise SystemExit(f"imported {out['file']}, not the package in {tree}")
-    return out["rate"]
+    return out
+
+
+def _compile_times(old: Path, tmp: Path, repeats: int) -> None:
+    """Cold and cached first-call seconds of both packages, alternating, for Euler and Heun."""
+    print("| kernel | package | cold s | cached s |")
+    print("|---|---|---|---|")
+    for integrator in ("euler", "heun"):
+        for i in range(repeats):
+            for label, tree in (("old", old), ("new", ROOT)):
+                cache = tmp / f"compile-{label}-{integrator}-{i}"
+                cold = _child(tree, COMPILE, [integrator], cache)["seconds"]
+                cached = _child(tree, COMPILE, [integrator], cache)["seconds"]
+                name = "REV" if label == "old" else "this checkout"
+                print(f"| {integrator} | {name} | {cold:.2f} | {cached:.2f} |", flush=True)
+
+
+def _rate(tree: Path, case: dict, seconds: float, cache: Path) -> float:
+    return _child(tree, RUNNER, [json.dumps(case), str(seconds)], cache)["rate"]
 
 
 def main() -> int:
@@ -80,13 +108,18 @@ def main() -> int:
     ap.add_argument("--rev", default="HEAD", help="commit to compare with (default HEAD)")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--seconds", type=float, default=1.0, help="measuring time per call of kernel_rate")
-    ap.add_argument("--paths", action="store_true", help="the paths of membrane-nb bench (see above)")
+    what = ap.add_mutually_exclusive_group()
+    what.add_argument("--paths", action="store_true", help="the paths of membrane-nb bench (see above)")
+    what.add_argument("--compile", action="store_true", help="cold and cached compile times (see above)")
     args = ap.parse_args()
     cases = path_cases() if args.paths else CASES
     medians = {}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         with checkout(args.rev, tmp / "old") as old:
+            if args.compile:
+                _compile_times(old, tmp, args.repeats)
+                return 0
             print(f"| case | {args.rev} (bond-updates/s) | this checkout | ratio |")
             print("|---|---|---|---|")
             for case in cases:
