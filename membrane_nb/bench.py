@@ -41,6 +41,7 @@ def bench_scene(
     dt=0.05,
     kappa=(0.25, 0.75),
     epsilon=0.0,
+    backend="cpu",
 ):
     """The reference workload (N = 128, LDM, kappa in [0.25, 0.75], sigma = 0.2, dt = 0.05) with one knob changed."""
     return load_scene(
@@ -54,15 +55,29 @@ def bench_scene(
                 "delta": 0.025,
                 "epsilon": epsilon,
             },
-            "run": {"t_end": 1e6 * dt, "dt": dt, "realizations": R, "precision": precision, "integrator": integrator},
+            "run": {
+                "t_end": 1e6 * dt,
+                "dt": dt,
+                "realizations": R,
+                "precision": precision,
+                "integrator": integrator,
+                "backend": backend,
+            },
         }
     )
 
 
 def kernel_rate(scene, threads: int, seconds: float = 1.0) -> float:
-    """Median bond-updates per second of :func:`membrane_nb.dynamics.advance` on ``threads`` threads."""
+    """Median bond-updates per second of :func:`membrane_nb.dynamics.advance` on ``threads`` threads.
+
+    With ``run.backend: cuda`` the state is advanced on the GPU (``threads`` is then unused).
+    """
     numba.set_num_threads(threads)
     state = init_state(scene)
+    if scene.run.backend == "cuda":
+        from .cuda.backend import attach
+
+        attach(state)
     advance(state, 2)  # compile / warm up
     bonds = state.lattice.n_bonds * scene.run.realizations
     steps = 4

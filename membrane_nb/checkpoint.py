@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
+from .dynamics import host_changed, sync
 from .files import SIGNALS, atomic_write
 from .observer import Observer
 from .state import State
@@ -52,6 +53,7 @@ class CheckpointError(ValueError):
 
 def save(path: str | Path, state: State, observer: Observer) -> None:
     """Write ``state`` and ``observer`` to ``path`` (``.npz``) through a temporary file."""
+    sync(state)
     arrays = {
         "format": np.array(FORMAT),
         "version": np.array(__version__),
@@ -139,6 +141,7 @@ def load(path: str | Path, state: State, observer: Observer) -> None:
     state.u[...] = z["u"]
     state.step = int(z["step"])
     state.status[...] = z["status"]
+    host_changed(state)
     observer.records = defaultdict(list)
     observer.times = defaultdict(list)
     observer.observed = {int(s) for s in z["observed"]}

@@ -78,7 +78,7 @@ def _call(kernel, state: State, args: tuple, clock: Clock | None) -> float:
         return time.perf_counter() - t0
 
 
-def _step_kernel(state: State, nsteps: int, clock: Clock | None) -> None:
+def _cpu_steps(state: State, nsteps: int, clock: Clock | None) -> float:
     from .kernels.step import advance_euler, advance_heun
 
     kernel = advance_heun if state.scene.run.integrator == "heun" else advance_euler
@@ -100,7 +100,14 @@ def _step_kernel(state: State, nsteps: int, clock: Clock | None) -> None:
         c.limit,
         state.status,
     )
-    seconds = _call(kernel, state, args, clock)
+    return _call(kernel, state, args, clock)
+
+
+def _step_kernel(state: State, nsteps: int, clock: Clock | None) -> None:
+    if state.device is None:
+        seconds = _cpu_steps(state, nsteps, clock)
+    else:
+        seconds = state.device.advance(state, nsteps, clock)
     if clock is not None:
         clock.kernel_seconds += seconds
         clock.steps += nsteps
@@ -117,8 +124,25 @@ def _step_kernel(state: State, nsteps: int, clock: Clock | None) -> None:
 
 
 def chunk_steps(state: State) -> int:
-    """Steps per kernel call: about :data:`CHUNK_BOND_UPDATES` bond updates, at least one."""
-    return max(1, int(CHUNK_BOND_UPDATES / (state.lattice.n_bonds * len(state.realizations))))
+    """Steps per kernel call: about :data:`CHUNK_BOND_UPDATES` bond updates (more on a GPU), at least one."""
+    budget = CHUNK_BOND_UPDATES if state.device is None else state.device.chunk_bond_updates
+    return max(1, int(budget / (state.lattice.n_bonds * len(state.realizations))))
+
+
+def sync(state: State) -> None:
+    """Make ``state.u`` and ``state.status`` current on the host (a no-op unless the state is on a GPU).
+
+    Everything that reads the displacements on the host (the observer, check-points) calls this
+    first; with ``run.backend: cuda`` it is the only copy of the state back from the device.
+    """
+    if state.device is not None:
+        state.device.pull(state)
+
+
+def host_changed(state: State) -> None:
+    """Say that ``state.u`` or ``state.status`` was written on the host (a check-point or a stored state)."""
+    if state.device is not None:
+        state.device.host_changed()
 
 
 def advance(state: State, nsteps: int, clock: Clock | None = None) -> None:
@@ -153,6 +177,8 @@ def advance(state: State, nsteps: int, clock: Clock | None = None) -> None:
 
 def spring_forces(state: State, clock: Clock | None = None) -> np.ndarray:
     """(R, 2, N, N) net spring force on every cell [f0], in the state's precision."""
+    if state.device is not None:
+        return state.device.spring_forces(state, clock)
     from .kernels.step import spring_forces as kernel
 
     out = np.empty_like(state.u)

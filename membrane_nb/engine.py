@@ -43,6 +43,8 @@ class RunResult:
         Observation times [t0] of each recorded observable.
     stats : dict
         Wall, kernel and compilation time and the kernel throughput of the run.
+    device : str or None
+        The GPU's name with ``run.backend: cuda``, else None.
     """
 
     scene: Scene
@@ -50,12 +52,16 @@ class RunResult:
     data: dict[str, np.ndarray]
     times: dict[str, np.ndarray]
     stats: dict = field(default_factory=dict)
+    device: str | None = None
 
 
-def _of_state(name: str) -> property:
-    return property(
-        lambda self: getattr(self.state, name), doc=f"``state.{name}`` (see :class:`~membrane_nb.state.State`)"
-    )
+def _of_state(name: str, synced: bool = False) -> property:
+    def get(self):
+        if synced:  # current on the host also when the state lives on a GPU
+            dynamics.sync(self.state)
+        return getattr(self.state, name)
+
+    return property(get, doc=f"``state.{name}`` (see :class:`~membrane_nb.state.State`)")
 
 
 class Ensemble:
@@ -80,13 +86,17 @@ class Ensemble:
     def __init__(self, scene: Scene, disorder: Disorder | None = None) -> None:
         self.scene = scene
         self.state = init_state(scene, disorder)
+        if scene.run.backend == "cuda":  # the optional layer, loaded only when a scene asks for it
+            from .cuda.backend import attach
+
+            attach(self.state)
         self.observer = Observer(scene)
         self.clock = Clock()
 
     # the state's parts, read-only, for callers that think of one ensemble
-    u = _of_state("u")
+    u = _of_state("u", synced=True)
     step = _of_state("step")
-    status = _of_state("status")
+    status = _of_state("status", synced=True)
     kappa = _of_state("kappa")
     rest = _of_state("rest")
     keys = _of_state("keys")
@@ -114,6 +124,7 @@ class Ensemble:
 
     def positions(self) -> np.ndarray:
         """(R, 2, N, N) float64: absolute positions R = reference lattice + u [a0]."""
+        dynamics.sync(self.state)
         return self.state.positions()
 
     def run(
@@ -183,7 +194,8 @@ class Ensemble:
             "steps": c.steps,
             "bond_updates_per_second": bonds / c.kernel_seconds if c.kernel_seconds > 0 else math.nan,
         }
-        return RunResult(self.scene, self.state.realizations.copy(), data, times, stats)
+        device = None if self.state.device is None else self.state.device.name
+        return RunResult(self.scene, self.state.realizations.copy(), data, times, stats, device)
 
     def save_checkpoint(self, path: str | Path) -> None:
         """Write the state, step counter and records so far to an ``.npz`` file (atomically)."""

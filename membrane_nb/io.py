@@ -88,6 +88,7 @@ def _attributes(result: RunResult, include_timing: bool) -> dict:
         "drive": scene.model.drive,
         "integrator": scene.run.integrator,
         "precision": scene.run.precision,
+        "backend": scene.run.backend,
         "dt": scene.run.dt,
         "velocity_definition": (
             "drift: V = (F_spring + F_ave) / c0, independent of dt"
@@ -99,6 +100,8 @@ def _attributes(result: RunResult, include_timing: bool) -> dict:
         "noise_tails": "normals by Box-Muller from 32-bit uniforms: |Z| <= 6.66",
         **prov,
     }
+    if result.device is not None:
+        attrs["device_name"] = result.device
     if scene.dt_auto:
         attrs["dt_auto"] = scene.dt_auto
     if "velocity_correlation" in result.data:

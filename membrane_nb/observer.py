@@ -15,7 +15,7 @@ from functools import cached_property
 import numpy as np
 
 from . import observables as obs
-from .dynamics import Clock, drift_velocity, spring_forces
+from .dynamics import Clock, drift_velocity, spring_forces, sync
 from .params import Scene
 from .state import State
 
@@ -124,6 +124,8 @@ class Observer:
         ``clock`` receives the first call of the spring-force kernel as compilation time.
         """
         s = state.step
+        if s in self.piv_base or (s in self.at and s not in self.observed):
+            sync(state)
         if s in self.piv_base:
             self.piv_saved[self.piv_base[s]] = state.u.astype(np.float64)
         if s in self.at and s not in self.observed:
@@ -156,6 +158,7 @@ class Observer:
         times : dict of str to (T,) float64
             Per timed observable, its observation times [t0].
         """
+        sync(state)
         data: dict[str, np.ndarray] = {}
         for var, items in self.records.items():
             dims = obs.VARIABLES[var].dims

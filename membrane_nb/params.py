@@ -17,6 +17,7 @@ DRIVES = ("ldm", "pm")
 FAR_EDGES = ("free", "fixed")
 INTEGRATORS = ("euler", "heun")
 PRECISIONS = ("float64", "float32")
+BACKENDS = ("cpu", "cuda")
 VELOCITIES = ("drift", "piv")
 
 
@@ -182,6 +183,15 @@ class RunParams:
     precision: str = field(
         default="float64", metadata=_meta("", "precision of state and kernels", "str", ", ".join(PRECISIONS))
     )
+    backend: str = field(
+        default="cpu",
+        metadata=_meta(
+            "",
+            "where the kernels run: the CPU engine, or an NVIDIA GPU (membrane_nb[cuda])",
+            "str",
+            ", ".join(BACKENDS),
+        ),
+    )
     realizations: int = field(default=8, metadata=_meta("1", "realizations advanced together", "int", ">= 1"))
     seed: int = field(default=2012, metadata=_meta("1", "seed of all random streams", "int", "integer >= 0"))
     first_realization: int = field(
@@ -207,6 +217,11 @@ class RunParams:
             self.precision in PRECISIONS,
             "run.precision",
             f"must be one of {', '.join(PRECISIONS)}, got {short(self.precision)}",
+        )
+        _require(
+            self.backend in BACKENDS,
+            "run.backend",
+            f"must be one of {', '.join(BACKENDS)}, got {short(self.backend)}",
         )
         for key in ("realizations",):
             v = getattr(self, key)

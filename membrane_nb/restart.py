@@ -27,6 +27,7 @@ import yaml
 from . import __version__
 from . import observables as obs
 from .checkpoint import CheckpointError, Periodic, stale_partials
+from .dynamics import host_changed
 from .engine import Ensemble, RunResult
 from .files import check_output_file
 from .params import Scene, SceneError
@@ -229,6 +230,7 @@ def continue_from_file(ens: Ensemble, path: str | Path) -> None:
     state.u[...] = u.transpose(0, 2, 1).reshape(state.u.shape)
     state.step = end
     state.status[...] = -1
+    host_changed(state)
     observer.records = defaultdict(list)
     observer.times = defaultdict(list)
     run = ens.scene.run

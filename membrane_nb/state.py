@@ -10,7 +10,7 @@ follows JAX-MD's ``init_fn`` / ``step_fn`` over a state dataclass (``jax_md/simu
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -79,6 +79,10 @@ class State:
     const : Constants
     drive, amp : (N,) float64
         The drive [f0] and noise amplitude [a0] in float64 (for velocities and tests).
+    device : membrane_nb.cuda.backend.DeviceState or None
+        The copy on a CUDA device that the kernels advance (``run.backend: cuda``), else None.
+        ``u`` and ``status`` are then current on the host only after
+        :func:`membrane_nb.dynamics.sync`.
     """
 
     scene: Scene
@@ -94,6 +98,7 @@ class State:
     const: Constants
     drive: np.ndarray
     amp: np.ndarray
+    device: Any = None
 
     @property
     def dtype(self) -> np.dtype:

@@ -1,10 +1,14 @@
 import os
 
-import numpy as np
-import pytest
-from hypothesis import settings
+# tests/test_cuda.py runs the CUDA backend under numba-cuda's simulator unless told otherwise
+# (NUMBA_ENABLE_CUDASIM=0 runs it on a real device); numba reads this when it is first imported
+os.environ.setdefault("NUMBA_ENABLE_CUDASIM", "1")
 
-from membrane_nb.scene import load_scene
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+from hypothesis import settings  # noqa: E402
+
+from membrane_nb.scene import load_scene  # noqa: E402
 
 # property tests draw the same examples on every run, so CI cannot flake on a rare draw; set
 # HYPOTHESIS_PROFILE=explore to search with fresh random examples instead

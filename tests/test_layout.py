@@ -21,9 +21,11 @@ ALLOWED = {
     "state": {"lattice", "memory", "model", "params", "rng"},
     "dynamics": {"kernels", "state", "threads"},
     "observer": {"dynamics", "observables", "params", "state"},
-    "checkpoint": {"files", "observables", "observer", "params", "scene", "state"},
+    "checkpoint": {"dynamics", "files", "observables", "observer", "params", "scene", "state"},
     "progress": set(),
-    "engine": {"checkpoint", "dynamics", "model", "observer", "params", "progress", "state"},
+    "engine": {"checkpoint", "cuda", "dynamics", "model", "observer", "params", "progress", "state"},
+    # the optional GPU layer: device kernels from the CPU's sources, a state's arrays on the device
+    "cuda": {"cuda", "kernels", "params"},
     "io": {"engine", "files", "observables", "params", "threads"},
     "scene": {"params", "autodt", "observables"},
     "autodt": {"dynamics", "params", "state"},
@@ -31,10 +33,10 @@ ALLOWED = {
     "units": set(),
     "theory": set(),
     "figures": {"files", "io", "params", "scene", "theory"},
-    "restart": {"checkpoint", "engine", "files", "io", "observables", "params", "scene"},
+    "restart": {"checkpoint", "dynamics", "engine", "files", "io", "observables", "params", "scene"},
     "api": {"io", "scene", "params", "progress", "restart"},
     "sweep": {"engine", "files", "io", "memory", "observables", "params", "restart", "scene", "stats", "sweep"},
-    "bench": {"dynamics", "files", "kernels", "lattice", "model", "scene", "state", "threads"},
+    "bench": {"cuda", "dynamics", "files", "kernels", "lattice", "model", "scene", "state", "threads"},
     "cli": {
         "api",
         "bench",
@@ -60,7 +62,7 @@ def _project_imports(path: Path) -> set[str]:
         if isinstance(node, ast.ImportFrom):
             if node.level == 0 and node.module and node.module.startswith("membrane_nb"):
                 parts = node.module.split(".")[1:]
-            elif node.level == 1 and path.parent.name in ("kernels", "sweep"):
+            elif node.level == 1 and path.parent.name in ("kernels", "sweep", "cuda"):
                 parts = [path.parent.name]
             elif node.level >= 1:
                 parts = (node.module or "").split(".") if node.module else [a.name for a in node.names]
@@ -79,11 +81,11 @@ def test_imports_point_down_only():
     for py in PKG.rglob("*.py"):
         if py.name in ("__init__.py", "__main__.py") and py.parent == PKG:
             continue
-        name = py.parent.name if py.parent.name in ("kernels", "sweep") else py.stem
+        name = py.parent.name if py.parent.name in ("kernels", "sweep", "cuda") else py.stem
         if py.parent.name == "scenes":
             continue
         used = _project_imports(py) - {"__version__"}
-        if name not in ("kernels", "sweep"):
+        if name not in ("kernels", "sweep", "cuda"):
             used -= {name}
         assert used <= ALLOWED[name], f"{py.relative_to(PKG)} imports {sorted(used - ALLOWED[name])}"
 

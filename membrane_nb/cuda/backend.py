@@ -1,0 +1,246 @@
+"""A state's arrays on a CUDA device: upload, the step loop, forces, and copies back.
+
+:func:`attach` gives a :class:`~membrane_nb.state.State` a :class:`DeviceState`;
+:mod:`membrane_nb.dynamics` then advances the state here instead of on the CPU and asks for the
+spring forces here, and :func:`membrane_nb.dynamics.sync` copies the displacements back before
+anything on the host reads them. The state stays on the device between observation times: the
+observer's stops are the only copies of ``u`` (and the forces the observables read are computed
+on the device and copied, not recomputed on the host).
+
+Realizations are processed in blocks that fit the device's free memory. When all of them fit
+(the usual case) the block stays resident; otherwise every call to :meth:`DeviceState.advance`
+uploads, advances and downloads each block in turn, and the host copy is always current.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..params import SceneError
+
+# fraction of the device's free memory a run may take (the rest is left to the CUDA context,
+# the compiled kernels and other processes)
+MEMORY_FRACTION = 0.8
+# bond updates per kernel-call chunk of membrane_nb.dynamics.advance (about 0.1 s at 5e10 bond-updates/s)
+CHUNK_BOND_UPDATES = 5e9
+
+
+def _cuda():
+    """numba.cuda, with a usable device; otherwise a one-line SceneError naming what is missing."""
+    try:
+        from numba import cuda
+    except ImportError:  # pragma: no cover - numba without its CUDA target
+        cuda = None
+    if cuda is None or not hasattr(cuda, "is_available"):  # pragma: no cover
+        raise SceneError("run.backend: cuda needs numba-cuda: pip install 'membrane_nb[cuda]'")
+    try:
+        import numba_cuda  # noqa: F401  (numba's own, deprecated CUDA target is not supported)
+    except ImportError:
+        raise SceneError("run.backend: cuda needs numba-cuda: pip install 'membrane_nb[cuda]'") from None
+    if not cuda.is_available():
+        raise SceneError(
+            "run.backend: cuda found no usable CUDA device (numba-cuda is installed; check the NVIDIA driver "
+            "with nvidia-smi, or set NUMBA_ENABLE_CUDASIM=1 for the simulator); use run.backend: cpu"
+        )
+    return cuda
+
+
+def device_name() -> str:
+    """The name of the current CUDA device ("CUDA simulator" under ``NUMBA_ENABLE_CUDASIM=1``)."""
+    from . import kernels
+
+    if kernels.SIMULATOR:
+        return "CUDA simulator (numba-cuda)"
+    name = _cuda().get_current_device().name  # pragma: no cover - needs a CUDA device
+    return name.decode() if isinstance(name, bytes) else str(name)  # pragma: no cover
+
+
+def bytes_per_realization(state) -> int:
+    """Device memory one realization needs [bytes]: its displacement buffers and its bond arrays."""
+    n = state.u[0].nbytes
+    buffers = 3 if state.scene.run.integrator == "heun" else 2
+    per_bond = sum(x[0].nbytes for x in (state.kappa, state.rest) if isinstance(x, np.ndarray))
+    return buffers * n + per_bond + 8 + 8  # + status, key
+
+
+class DeviceState:
+    """The device copy of a state, in blocks of realizations.
+
+    Parameters
+    ----------
+    state : State
+    block : int, optional
+        Most realizations per block (default: as many as fit in ``MEMORY_FRACTION`` of the free
+        device memory).
+
+    Attributes
+    ----------
+    name : str
+        The device's name.
+    blocks : list of (int, int)
+        The realization ranges r0 .. r1 - 1 processed together.
+    resident : bool
+        One block holds every realization and stays on the device between calls.
+    """
+
+    def __init__(self, state, block: int | None = None) -> None:
+        from . import kernels
+
+        cuda = _cuda()
+        self._cuda = cuda
+        self.name = device_name()
+        R = len(state.realizations)
+        need = bytes_per_realization(state)
+        free = cuda.current_context().get_memory_info()[0]
+        fit = int(min(free * MEMORY_FRACTION // need, R)) if np.isfinite(free) else R
+        if fit < 1:
+            raise SceneError(
+                f"run.backend: one realization of N = {state.scene.model.N} needs {need / 2**30:.3g} GiB "
+                f"of device memory, {self.name} has {free / 2**30:.3g} GiB free; reduce model.N or use run.backend: cpu"
+            )
+        size = min(fit, R) if block is None else max(1, min(block, fit, R))
+        self.blocks = [(r0, min(r0 + size, R)) for r0 in range(0, R, size)]
+        self.resident = len(self.blocks) == 1
+        self.chunk_bond_updates = CHUNK_BOND_UPDATES
+        self._k = kernels.kernels(isinstance(state.kappa, np.ndarray), isinstance(state.rest, np.ndarray))
+        self._launch = kernels.launch
+        self._compile_for = kernels.compile_for
+        self._arrays: dict | None = None  # the resident block's device arrays
+        self._current = 0  # which displacement buffer holds u
+        self._on_device = False  # the resident block's u is the state's current u
+        self._host_stale = False  # the host's u is older than the device's
+        self._warm: set[str] = set()
+
+    # -- moving data -------------------------------------------------------------------------
+
+    def _upload(self, state, r0: int, r1: int) -> dict:
+        cuda = self._cuda
+        c = state.const
+        u = state.u[r0:r1]
+        bufs = [cuda.to_device(u)] + [cuda.device_array_like(u) for _ in range(2 if self._heun(state) else 1)]
+
+        def bond(x):
+            return cuda.to_device(np.ascontiguousarray(x[r0:r1])) if isinstance(x, np.ndarray) else x
+
+        return {
+            "u": bufs,
+            "kappa": bond(state.kappa),
+            "rest": bond(state.rest),
+            "drive": cuda.to_device(c.drive),
+            "amp": cuda.to_device(c.amp),
+            "keys": cuda.to_device(state.keys[r0:r1]),
+            "status": cuda.to_device(state.status[r0:r1]),
+        }
+
+    def _download(self, state, a: dict, r0: int, r1: int, current: int) -> None:
+        a["u"][current].copy_to_host(state.u[r0:r1])
+        a["status"].copy_to_host(state.status[r0:r1])
+
+    def _block_arrays(self, state, r0: int, r1: int) -> dict:
+        if not self.resident:
+            self._current = 0
+            return self._upload(state, r0, r1)
+        if not self._on_device:
+            self._arrays = self._upload(state, r0, r1)
+            self._current = 0
+            self._on_device = True
+        return self._arrays
+
+    def pull(self, state) -> None:
+        """Copy the displacements and the status back to the host when the device's are newer."""
+        if self._host_stale:
+            self._download(state, self._arrays, *self.blocks[0], self._current)
+            self._host_stale = False
+
+    def host_changed(self) -> None:
+        """The host's state was written (a check-point or a stored state loaded): upload it again."""
+        self._on_device = False
+        self._host_stale = False
+
+    # -- kernels -----------------------------------------------------------------------------
+
+    @staticmethod
+    def _heun(state) -> bool:
+        return state.scene.run.integrator == "heun"
+
+    def _compile(self, name: str, args: tuple, clock) -> None:
+        """Compile kernel ``name`` for the types of ``args`` once; the time counts as compilation."""
+        if name in self._warm:
+            return
+        t0 = time.perf_counter()
+        self._compile_for(getattr(self._k, name), *args)
+        self._warm.add(name)
+        if clock is not None:
+            clock.compile_seconds += time.perf_counter() - t0
+
+    def advance(self, state, nsteps: int, clock=None) -> float:
+        """Advance every realization by ``nsteps`` steps from ``state.step``; returns the stepping seconds.
+
+        Sets ``state.status`` as the CPU kernels do; the caller advances ``state.step``. One
+        launch per step (two for Heun); a realization that diverged stops at that step.
+        """
+        c = state.const
+        k, launch = self._k, self._launch
+        heun = self._heun(state)
+        half = c.dt_c0 / (c.dt_c0 + c.dt_c0) * c.dt_c0  # as the CPU's advance_heun computes it
+        seconds = 0.0
+        for r0, r1 in self.blocks:
+            a = self._block_arrays(state, r0, r1)
+            cells = (r1 - r0) * state.u[0, 0].size
+            u, kap, rest, status = a["u"], a["kappa"], a["rest"], a["status"]
+            common = (a["drive"], a["amp"], c.n_noise, c.n_mobile, a["keys"])
+            cur = self._current
+            t0 = None
+            for s in range(nsteps):
+                step = state.step + s
+                if heun:
+                    star, nxt = (cur + 1) % 3, (cur + 2) % 3  # u, u* and the new u rotate through 3 buffers
+                    pred = (u[cur], u[star], kap, rest, *common, step, c.dt_c0, c.h, c.tiny, status)
+                    corr = (u[cur], u[star], u[nxt], kap, rest, *common, step, half, c.h, c.tiny, c.limit, status)
+                    if t0 is None:
+                        self._compile("heun_predict", pred, clock)
+                        self._compile("heun_correct", corr, clock)
+                        t0 = time.perf_counter()
+                    launch(k.heun_predict, cells, *pred)
+                    launch(k.heun_correct, cells, *corr)
+                else:
+                    nxt = 1 - cur
+                    args = (u[cur], u[nxt], kap, rest, *common, step, c.dt_c0, c.h, c.tiny, c.limit, status)
+                    if t0 is None:
+                        self._compile("euler", args, clock)
+                        t0 = time.perf_counter()
+                    launch(k.euler, cells, *args)
+                cur = nxt
+            # the status copy waits for the last launch, so the time includes all the stepping
+            status.copy_to_host(state.status[r0:r1])
+            if t0 is not None:
+                seconds += time.perf_counter() - t0
+            if self.resident:
+                self._current = cur
+                self._host_stale = True
+            else:
+                self._download(state, a, r0, r1, cur)
+        return seconds
+
+    def spring_forces(self, state, clock=None) -> np.ndarray:
+        """(R, 2, N, N) net spring force [f0] of the current state, computed on the device and copied."""
+        out = np.empty_like(state.u)
+        c = state.const
+        for r0, r1 in self.blocks:
+            a = self._block_arrays(state, r0, r1)
+            cells = (r1 - r0) * state.u[0, 0].size
+            cur = self._current
+            spare = a["u"][(cur + 1) % len(a["u"])]  # a displacement buffer not in use between steps
+            args = (a["u"][cur], a["kappa"], a["rest"], c.h, c.tiny, spare)
+            self._compile("forces", args, clock)
+            self._launch(self._k.forces, cells, *args)
+            spare.copy_to_host(out[r0:r1])
+        return out
+
+
+def attach(state, block: int | None = None) -> DeviceState:
+    """Give ``state`` a device copy (``state.device``); raises a one-line SceneError without a device."""
+    state.device = DeviceState(state, block)
+    return state.device
