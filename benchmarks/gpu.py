@@ -10,11 +10,12 @@ Every row is the reference workload of ``membrane_nb.bench.bench_scene`` (LDM, k
 the same scene on all of the host's cores (``NUMBA_NUM_THREADS``) at N = 128, R = 64.
 
 Next to each GPU rate the script prints the memory traffic it implies, per step: u read and
-written once (2 N^2 values each) and the per-bond stiffness read by both ends of every bond, as a
-fraction of the device's peak bandwidth (memory clock x bus width x 2, from the device's
-attributes). It is a lower bound of the traffic (neighbours' displacements are assumed to come
-from the caches), so a low fraction says the kernel is not bandwidth-bound; the seconds per step
-at R = 1 show the floor set by one kernel launch per step.
+written once (2 N^2 values each) and the per-bond stiffness read once (both ends of a bond read
+it, the second time from the caches), as a fraction of the device's peak bandwidth (memory
+clock x bus width x 2, from the device's attributes). It is a lower bound of the traffic
+(neighbours' displacements are assumed to come from the caches), so a low fraction says the
+kernel is not bandwidth-bound; the seconds per step at R = 1 show the floor set by one kernel
+launch per step.
 
 Needs a CUDA device and ``membrane_nb[cuda]``; it refuses to run under the simulator, whose
 timings say nothing about a GPU.

@@ -125,8 +125,10 @@ def _step_kernel(state: State, nsteps: int, clock: Clock | None) -> None:
 
 def chunk_steps(state: State) -> int:
     """Steps per kernel call: about :data:`CHUNK_BOND_UPDATES` bond updates (more on a GPU), at least one."""
-    budget = CHUNK_BOND_UPDATES if state.device is None else state.device.chunk_bond_updates
-    return max(1, int(budget / (state.lattice.n_bonds * len(state.realizations))))
+    if state.device is None:
+        return max(1, int(CHUNK_BOND_UPDATES / (state.lattice.n_bonds * len(state.realizations))))
+    d = state.device
+    return max(1, min(d.max_chunk_steps, int(d.chunk_bond_updates / (state.lattice.n_bonds * len(state.realizations)))))
 
 
 def sync(state: State) -> None:

@@ -31,6 +31,8 @@ from membrane_nb.scene import load_scene  # noqa: E402
 
 from .conftest import tiny_scene  # noqa: E402
 
+K = pytest.importorskip("membrane_nb.cuda.kernels")
+
 SIMULATOR = bool(numba.config.ENABLE_CUDASIM)
 # the simulator's threads do uint64 hash arithmetic on NumPy scalars, which warns on wrap-around
 pytestmark = pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")
@@ -71,7 +73,10 @@ CASES = {
 }
 
 
-def _scene(integrator, precision, model, backend="cpu", realizations=3):
+def _scene(integrator, precision, model, backend="cpu", realizations=3, piv=False):
+    observe = EVERY_OBSERVABLE
+    if piv:  # PIV over 0.2: every velocity observation at t >= 0.2
+        observe = dict(observe, velocity="piv", piv_interval=0.2, order_parameter={"times": [0.2, 0.4]})
     return {
         "model": {"N": 8, "delta": 0.05, **model},
         "run": {
@@ -83,7 +88,7 @@ def _scene(integrator, precision, model, backend="cpu", realizations=3):
             "seed": 5,
             "backend": backend,
         },
-        "observe": EVERY_OBSERVABLE,
+        "observe": observe,
     }
 
 
@@ -108,29 +113,74 @@ def _assert_close(gpu, cpu, tol):
             np.testing.assert_array_equal(a, b, err_msg=f"{name}: the simulator runs the CPU's operations")
 
 
+def _check_device(ds):
+    assert ds.attrs["backend"] == "cuda"
+    if SIMULATOR:
+        assert ds.attrs["device_name"] == "CUDA simulator (numba-cuda)"
+    else:
+        assert ds.attrs["device_name"] and "simulator" not in ds.attrs["device_name"]
+
+
 @pytest.mark.parametrize("case", list(CASES))
 def test_every_observable_matches_the_cpu_engine(case):
     integrator, precision, model = CASES[case]
-    cpu = mnb.run(_scene(integrator, precision, model), include_timing=False)
-    gpu = mnb.run(_scene(integrator, precision, model, backend="cuda"), include_timing=False)
+    piv = case == "heun-f32-ldm-noise-eps"  # PIV velocities: start states saved on the way
+    cpu = mnb.run(_scene(integrator, precision, model, piv=piv), include_timing=False)
+    gpu = mnb.run(_scene(integrator, precision, model, backend="cuda", piv=piv), include_timing=False)
     assert len(cpu.data_vars) == 14  # every observable, with its coordinates-like variables
     _assert_close(gpu, cpu, _tolerance(precision, model))
     assert cpu.attrs["backend"] == "cpu" and "device_name" not in cpu.attrs
-    assert gpu.attrs["backend"] == "cuda"
-    assert gpu.attrs["device_name"] == ("CUDA simulator (numba-cuda)" if SIMULATOR else gpu.attrs["device_name"])
+    _check_device(gpu)
+    assert gpu.attrs["velocity_definition"].startswith("piv" if piv else "drift")
 
 
-def test_blocks_that_do_not_hold_every_realization_give_the_same_run():
+@pytest.mark.parametrize("case", ["heun-f64-pm-noise-eps", "euler-f32-pm-noise"])
+def test_blocks_that_do_not_hold_every_realization_give_the_same_run(case):
     from membrane_nb.cuda.backend import attach
 
-    integrator, precision, model = CASES["heun-f64-pm-noise-eps"]
+    integrator, precision, model = CASES[case]
     cpu = Ensemble(load_scene(_scene(integrator, precision, model))).run()
     ens = Ensemble(load_scene(_scene(integrator, precision, model, backend="cuda")))
     device = attach(ens.state, block=2)  # three realizations in blocks of 2 and 1
     assert device.blocks == [(0, 2), (2, 3)] and not device.resident
     gpu = ens.run()
+    tol = _tolerance(precision, model)
     for var in cpu.data:
-        np.testing.assert_allclose(gpu.data[var], cpu.data[var], rtol=1e-10, atol=1e-10, err_msg=var)
+        a, b = gpu.data[var], cpu.data[var]
+        np.testing.assert_allclose(a, b, rtol=tol, atol=tol * (np.nanmax(np.abs(b)) or 1.0), err_msg=var)
+        if SIMULATOR:
+            np.testing.assert_array_equal(a, b, err_msg=var)
+
+
+def test_a_checkpoint_of_a_device_run_resumes_to_the_same_result(tmp_path):
+    integrator, precision, model = CASES["heun-f64-pm-noise-eps"]
+    sc = load_scene(_scene(integrator, precision, model, backend="cuda"))
+    straight = Ensemble(sc).run()
+    first = Ensemble(sc)
+    first.run(stop_step=3)  # observations at t = 0 and 0.2 are recorded, then the run stops
+    first.save_checkpoint(tmp_path / "ck.npz")
+    again = Ensemble(sc)
+    again.load_checkpoint(tmp_path / "ck.npz")
+    assert again.step == 3
+    resumed = again.run()
+    for var in straight.data:
+        np.testing.assert_array_equal(resumed.data[var], straight.data[var], err_msg=var)
+
+
+def test_blocks_are_sized_from_the_free_device_memory(monkeypatch):
+    from membrane_nb.cuda import backend
+
+    state = Ensemble(load_scene(_scene("heun", "float64", {"kappa": [0.25, 0.75], "epsilon": 0.1}))).state
+    N = 8
+    # per realization: u, u* and the new u (2 N^2 float64 each), kappa and rest (2 (N - 1) N each), status, key
+    need = 3 * 2 * N * N * 8 + 2 * 2 * (N - 1) * N * 8 + 16
+    assert backend.bytes_per_realization(state) == need
+    ctx = cuda.current_context()
+    monkeypatch.setattr(type(ctx), "get_memory_info", lambda self: (2.6 * need, 4 * need))
+    assert backend.DeviceState(state).blocks == [(0, 2), (2, 3)]  # 80 % of 2.6 realizations' worth: 2
+    monkeypatch.setattr(type(ctx), "get_memory_info", lambda self: (need, 4 * need))
+    with pytest.raises(SceneError, match=r"^run.backend: one realization of N = 8 needs .* GiB of device memory"):
+        backend.DeviceState(state)
 
 
 def test_a_sweep_runs_unchanged_on_the_device(tmp_path):
@@ -156,6 +206,7 @@ def test_a_sweep_runs_unchanged_on_the_device(tmp_path):
         return xr.open_dataset(run_sweep(cfg, tmp_path / backend, progress=False)).load()
 
     cpu, gpu = sweep("cpu"), sweep("cuda")
+    assert cpu.attrs["backend"] == "cpu" and gpu.attrs["backend"] == "cuda"  # point files: also device_name
     floats = [n for n in cpu.data_vars if cpu[n].dtype.kind == "f" and not n.startswith("timing")]
     assert {"order_parameter", "traction"} <= set(floats)
     for name in floats:
@@ -164,10 +215,9 @@ def test_a_sweep_runs_unchanged_on_the_device(tmp_path):
 
 def test_noise_normals_are_the_cpu_engine_bits():
     """The device functions of counter_rng give the CPU's normals bit for bit, in a kernel."""
-    from membrane_nb.cuda import kernels as K
     from membrane_nb.kernels.counter_rng import normal_pair
 
-    @cuda.jit
+    @K._kernel  # as the engine's kernels: no link-time optimisation, launched without FMA
     def normals(keys, steps, N, out):
         i = cuda.grid(1)
         if i < keys.shape[0]:
@@ -179,8 +229,9 @@ def test_noise_normals_are_the_cpu_engine_bits():
     n, N = 64, 128
     keys = rng.integers(0, 2**63, n, dtype=np.uint64)
     steps = rng.integers(0, 2**40, n, dtype=np.int64)  # counters far beyond 2**32
-    out = np.zeros((n, 2), np.float32)
-    normals[1, n](keys, steps, N, out)
+    out = cuda.device_array((n, 2), np.float32)
+    K.launch(normals, n, cuda.to_device(keys), cuda.to_device(steps), N, out)
+    out = out.copy_to_host()
     with np.errstate(over="ignore"):
         expected = np.array(
             [
@@ -192,7 +243,33 @@ def test_noise_normals_are_the_cpu_engine_bits():
     assert np.array_equal(out.view(np.int32), expected.view(np.int32))
 
 
-def test_divergence_is_reported_at_the_same_step():
+def test_ctrl_c_during_the_launches_takes_effect_after_the_chunk():
+    """SIGINT between two launches: the chunk completes (as a CPU chunk does), then KeyboardInterrupt."""
+    import signal
+
+    integrator, precision, model = CASES["heun-f64-pm-noise-eps"]
+    cpu = Ensemble(load_scene(_scene(integrator, precision, model)))
+    cpu.advance(4)
+    ens = Ensemble(load_scene(_scene(integrator, precision, model, backend="cuda")))
+    device = ens.state.device
+    launches = []
+
+    def launch(kernel, cells, *args):
+        launches.append(kernel)
+        if len(launches) == 3:
+            os.kill(os.getpid(), signal.SIGINT)
+        return K.launch(kernel, cells, *args)
+
+    device._launch = launch
+    with pytest.raises(KeyboardInterrupt):
+        ens.advance(4)
+    assert len(launches) == 8  # predictor and corrector of all four steps ran first
+    device.pull(ens.state)
+    np.testing.assert_array_equal(ens.state.u, cpu.state.u)
+
+
+@pytest.mark.parametrize("integrator", ["euler", "heun"])
+def test_divergence_is_reported_at_the_same_step(integrator):
     over = {
         "model.kappa": 1.0,
         "model.sigma": 0.0,
@@ -200,6 +277,7 @@ def test_divergence_is_reported_at_the_same_step():
         "run.t_end": 5000.0,
         "run.allow_unstable_dt": True,
         "run.realizations": 2,
+        "run.integrator": integrator,
     }
     messages = []
     for backend in ("cpu", "cuda"):
@@ -262,10 +340,12 @@ def test_every_kernel_compiles_for_the_device_without_fused_multiply_adds():
         pytest.skip("numba-cuda without the CUDA toolkit (pip install 'membrane_nb[cuda]')")
     assert p.returncode == 0, p.stdout + p.stderr
     lines = p.stdout.splitlines()
-    assert len(lines) == 16 and all(line.endswith(" fma=0") for line in lines), p.stdout
+    assert len(lines) == 16 and all(line.endswith(" lto=False fma=0 unrounded=0") for line in lines), p.stdout
     # the count sees contractions: NVVM's default contracts the float32 Box-Muller polynomials
     c = subprocess.run([sys.executable, "-m", "tests.cuda_ptx", "--contract"], capture_output=True, text=True)
-    assert c.returncode == 0 and int(c.stdout.strip().rsplit("fma=", 1)[1]) > 0, c.stdout + c.stderr
+    assert c.returncode == 0, c.stdout + c.stderr
+    counts = dict(kv.split("=") for kv in c.stdout.split()[-3:])
+    assert counts["lto"] == "True" and int(counts["fma"]) > 0 and int(counts["unrounded"]) > 0, c.stdout
 
 
 def test_gpu_benchmark_refuses_the_simulator_and_a_missing_device():

@@ -25,7 +25,7 @@ ALLOWED = {
     "progress": set(),
     "engine": {"checkpoint", "cuda", "dynamics", "model", "observer", "params", "progress", "state"},
     # the optional GPU layer: device kernels from the CPU's sources, a state's arrays on the device
-    "cuda": {"cuda", "kernels", "params"},
+    "cuda": {"cuda", "kernels", "params", "threads"},
     "io": {"engine", "files", "observables", "params", "threads"},
     "scene": {"params", "autodt", "observables"},
     "autodt": {"dynamics", "params", "state"},

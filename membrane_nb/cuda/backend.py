@@ -19,12 +19,16 @@ import time
 import numpy as np
 
 from ..params import SceneError
+from ..threads import _signals_after
 
 # fraction of the device's free memory a run may take (the rest is left to the CUDA context,
 # the compiled kernels and other processes)
 MEMORY_FRACTION = 0.8
-# bond updates per kernel-call chunk of membrane_nb.dynamics.advance (about 0.1 s at 5e10 bond-updates/s)
+# a chunk of membrane_nb.dynamics.advance on the device: about CHUNK_BOND_UPDATES bond updates, at
+# most MAX_CHUNK_STEPS steps (one launch each), so that progress and Ctrl-C are answered after a
+# bounded number of launches also for small lattices
 CHUNK_BOND_UPDATES = 5e9
+MAX_CHUNK_STEPS = 1000
 
 
 def _cuda():
@@ -39,6 +43,15 @@ def _cuda():
         import numba_cuda  # noqa: F401  (numba's own, deprecated CUDA target is not supported)
     except ImportError:
         raise SceneError("run.backend: cuda needs numba-cuda: pip install 'membrane_nb[cuda]'") from None
+    from . import kernels
+
+    if not kernels.SIMULATOR:  # pragma: no cover - the CUDA toolkit's compiler
+        from numba.cuda.cudadrv import nvvm
+
+        if not nvvm.is_available():
+            raise SceneError(
+                "run.backend: cuda needs NVIDIA's compiler (NVVM, libdevice): pip install 'membrane_nb[cuda]'"
+            )
     if not cuda.is_available():
         raise SceneError(
             "run.backend: cuda found no usable CUDA device (numba-cuda is installed; check the NVIDIA driver "
@@ -93,7 +106,10 @@ class DeviceState:
         self.name = device_name()
         R = len(state.realizations)
         need = bytes_per_realization(state)
-        free = cuda.current_context().get_memory_info()[0]
+        try:
+            free = cuda.current_context().get_memory_info()[0]
+        except NotImplementedError:  # pragma: no cover - an external memory manager (RMM) may not say
+            free = float("inf")
         fit = int(min(free * MEMORY_FRACTION // need, R)) if np.isfinite(free) else R
         if fit < 1:
             raise SceneError(
@@ -107,7 +123,9 @@ class DeviceState:
         self._k = kernels.kernels(isinstance(state.kappa, np.ndarray), isinstance(state.rest, np.ndarray))
         self._launch = kernels.launch
         self._compile_for = kernels.compile_for
-        self._arrays: dict | None = None  # the resident block's device arrays
+        self.max_chunk_steps = MAX_CHUNK_STEPS
+        self._arrays: dict | None = None  # one block's device arrays, allocated once
+        self._view: dict | None = None  # the resident block's views of them
         self._current = 0  # which displacement buffer holds u
         self._on_device = False  # the resident block's u is the state's current u
         self._host_stale = False  # the host's u is older than the device's
@@ -115,43 +133,63 @@ class DeviceState:
 
     # -- moving data -------------------------------------------------------------------------
 
-    def _upload(self, state, r0: int, r1: int) -> dict:
+    def _allocate(self, state) -> dict:
+        """Device arrays for one block of the largest size, allocated once and refilled per block."""
         cuda = self._cuda
         c = state.const
-        u = state.u[r0:r1]
-        bufs = [cuda.to_device(u)] + [cuda.device_array_like(u) for _ in range(2 if self._heun(state) else 1)]
+        n = self.blocks[0][1] - self.blocks[0][0]
+        shape = (n, *state.u.shape[1:])
+        buffers = 3 if self._heun(state) else 2
 
         def bond(x):
-            return cuda.to_device(np.ascontiguousarray(x[r0:r1])) if isinstance(x, np.ndarray) else x
+            return cuda.device_array((n, *x.shape[1:]), x.dtype) if isinstance(x, np.ndarray) else x
 
         return {
-            "u": bufs,
+            "u": [cuda.device_array(shape, state.u.dtype) for _ in range(buffers)],
             "kappa": bond(state.kappa),
             "rest": bond(state.rest),
             "drive": cuda.to_device(c.drive),
             "amp": cuda.to_device(c.amp),
-            "keys": cuda.to_device(state.keys[r0:r1]),
-            "status": cuda.to_device(state.status[r0:r1]),
+            "keys": cuda.device_array(n, state.keys.dtype),
+            "status": cuda.device_array(n, state.status.dtype),
         }
+
+    def _block_arrays(self, state, r0: int, r1: int) -> dict:
+        """The device arrays of block r0 .. r1 - 1 (views of the allocated ones), uploaded if needed."""
+        if self._arrays is None:
+            self._arrays = self._allocate(state)
+        if self.resident and self._on_device:
+            return self._view
+        a, n = self._arrays, r1 - r0
+
+        def part(x):
+            return x[:n] if n < x.shape[0] else x
+
+        view = dict(a, u=[part(b) for b in a["u"]], keys=part(a["keys"]), status=part(a["status"]))
+        for name in ("kappa", "rest"):
+            if isinstance(getattr(state, name), np.ndarray):
+                view[name] = part(a[name])
+        self._current = 0
+        view["u"][0].copy_to_device(state.u[r0:r1])
+        for name in ("kappa", "rest"):
+            x = getattr(state, name)
+            if isinstance(x, np.ndarray):
+                view[name].copy_to_device(np.ascontiguousarray(x[r0:r1]))
+        view["keys"].copy_to_device(state.keys[r0:r1])
+        view["status"].copy_to_device(state.status[r0:r1])
+        if self.resident:
+            self._view = view
+            self._on_device = True
+        return view
 
     def _download(self, state, a: dict, r0: int, r1: int, current: int) -> None:
         a["u"][current].copy_to_host(state.u[r0:r1])
         a["status"].copy_to_host(state.status[r0:r1])
 
-    def _block_arrays(self, state, r0: int, r1: int) -> dict:
-        if not self.resident:
-            self._current = 0
-            return self._upload(state, r0, r1)
-        if not self._on_device:
-            self._arrays = self._upload(state, r0, r1)
-            self._current = 0
-            self._on_device = True
-        return self._arrays
-
     def pull(self, state) -> None:
         """Copy the displacements and the status back to the host when the device's are newer."""
         if self._host_stale:
-            self._download(state, self._arrays, *self.blocks[0], self._current)
+            self._download(state, self._view, *self.blocks[0], self._current)
             self._host_stale = False
 
     def host_changed(self) -> None:
@@ -179,49 +217,54 @@ class DeviceState:
         """Advance every realization by ``nsteps`` steps from ``state.step``; returns the stepping seconds.
 
         Sets ``state.status`` as the CPU kernels do; the caller advances ``state.step``. One
-        launch per step (two for Heun); a realization that diverged stops at that step.
+        launch per step (two for Heun); a realization that diverged stops at that step. SIGINT,
+        SIGTERM and SIGHUP take effect after the call, as on the CPU: the displacement buffers
+        rotate within it.
         """
+        seconds = 0.0
+        with _signals_after():
+            for r0, r1 in self.blocks:
+                seconds += self._advance_block(state, r0, r1, nsteps, clock)
+        return seconds
+
+    def _advance_block(self, state, r0: int, r1: int, nsteps: int, clock) -> float:
         c = state.const
         k, launch = self._k, self._launch
-        heun = self._heun(state)
         half = c.dt_c0 / (c.dt_c0 + c.dt_c0) * c.dt_c0  # as the CPU's advance_heun computes it
-        seconds = 0.0
-        for r0, r1 in self.blocks:
-            a = self._block_arrays(state, r0, r1)
-            cells = (r1 - r0) * state.u[0, 0].size
-            u, kap, rest, status = a["u"], a["kappa"], a["rest"], a["status"]
-            common = (a["drive"], a["amp"], c.n_noise, c.n_mobile, a["keys"])
-            cur = self._current
-            t0 = None
-            for s in range(nsteps):
-                step = state.step + s
-                if heun:
-                    star, nxt = (cur + 1) % 3, (cur + 2) % 3  # u, u* and the new u rotate through 3 buffers
-                    pred = (u[cur], u[star], kap, rest, *common, step, c.dt_c0, c.h, c.tiny, status)
-                    corr = (u[cur], u[star], u[nxt], kap, rest, *common, step, half, c.h, c.tiny, c.limit, status)
-                    if t0 is None:
-                        self._compile("heun_predict", pred, clock)
-                        self._compile("heun_correct", corr, clock)
-                        t0 = time.perf_counter()
-                    launch(k.heun_predict, cells, *pred)
-                    launch(k.heun_correct, cells, *corr)
-                else:
-                    nxt = 1 - cur
-                    args = (u[cur], u[nxt], kap, rest, *common, step, c.dt_c0, c.h, c.tiny, c.limit, status)
-                    if t0 is None:
-                        self._compile("euler", args, clock)
-                        t0 = time.perf_counter()
-                    launch(k.euler, cells, *args)
-                cur = nxt
-            # the status copy waits for the last launch, so the time includes all the stepping
-            status.copy_to_host(state.status[r0:r1])
-            if t0 is not None:
-                seconds += time.perf_counter() - t0
-            if self.resident:
-                self._current = cur
-                self._host_stale = True
+        a = self._block_arrays(state, r0, r1)
+        cells = (r1 - r0) * state.u[0, 0].size
+        u, kap, rest, status = a["u"], a["kappa"], a["rest"], a["status"]
+        common = (a["drive"], a["amp"], c.n_noise, c.n_mobile, a["keys"])
+        cur = self._current
+        t0 = None
+        for s in range(nsteps):
+            step = state.step + s
+            if self._heun(state):
+                star, nxt = (cur + 1) % 3, (cur + 2) % 3  # u, u* and the new u rotate through 3 buffers
+                pred = (u[cur], u[star], kap, rest, *common, step, c.dt_c0, c.h, c.tiny, status)
+                corr = (u[cur], u[star], u[nxt], kap, rest, *common, step, half, c.h, c.tiny, c.limit, status)
+                if t0 is None:
+                    self._compile("heun_predict", pred, clock)
+                    self._compile("heun_correct", corr, clock)
+                    t0 = time.perf_counter()
+                launch(k.heun_predict, cells, *pred)
+                launch(k.heun_correct, cells, *corr)
             else:
-                self._download(state, a, r0, r1, cur)
+                nxt = 1 - cur
+                args = (u[cur], u[nxt], kap, rest, *common, step, c.dt_c0, c.h, c.tiny, c.limit, status)
+                if t0 is None:
+                    self._compile("euler", args, clock)
+                    t0 = time.perf_counter()
+                launch(k.euler, cells, *args)
+            cur = nxt
+        # the status copy waits for the last launch, so the time includes all the stepping
+        status.copy_to_host(state.status[r0:r1])
+        seconds = 0.0 if t0 is None else time.perf_counter() - t0
+        if self.resident:
+            self._current = cur
+            self._host_stale = True
+        else:
+            self._download(state, a, r0, r1, cur)
         return seconds
 
     def spring_forces(self, state, clock=None) -> np.ndarray:

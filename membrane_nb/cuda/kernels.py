@@ -28,8 +28,11 @@ kernels with arrays and scalars.
 from __future__ import annotations
 
 import contextlib
+import functools
 import math
+import threading
 import types
+import warnings
 
 import numpy as np
 from numba import config, cuda
@@ -91,9 +94,13 @@ def _retarget(module, names, compile_, replace):
 
 if SIMULATOR:
     _device = _quiet
+    _kernel = cuda.jit
     _REPLACE: dict = {}
 else:  # pragma: no cover - needs a CUDA device or its toolkit
     _device = cuda.jit(device=True)
+    # no link-time optimisation: nvJitLink would generate the code again, with its own default of
+    # contracting multiply-adds, after NVVM compiled it without (see without_fma)
+    _kernel = functools.partial(cuda.jit, lto=False)
     _REPLACE = {
         "np": _numpy_on_device(),
         "float32_bits": cuda.libdevice.float_as_int,
@@ -297,10 +304,10 @@ def _make_kernels(kap_array: bool, rest_array: bool) -> types.SimpleNamespace:
         out[r, 1, n, m] = fy
 
     return types.SimpleNamespace(
-        euler=cuda.jit(euler),
-        heun_predict=cuda.jit(heun_predict),
-        heun_correct=cuda.jit(heun_correct),
-        forces=cuda.jit(forces),
+        euler=_kernel(euler),
+        heun_predict=_kernel(heun_predict),
+        heun_correct=_kernel(heun_correct),
+        forces=_kernel(forces),
     )
 
 
@@ -322,6 +329,9 @@ def kernels(kap_array: bool, rest_array: bool) -> types.SimpleNamespace:
     return _KERNELS[key]
 
 
+_nvvm_lock = threading.Lock()
+
+
 @contextlib.contextmanager
 def without_fma():
     """Compile without contracting a multiply and an add into one fused multiply-add.
@@ -330,23 +340,25 @@ def without_fma():
     ``fastmath``, which also flushes subnormals and approximates division and square roots. A
     contraction rounds once where the CPU rounds twice, so the float32 Box-Muller transform would
     give other normals than the CPU engine. Within this context every NVVM compilation gets
-    ``-fma=0``; ``tests/test_cuda.py`` checks the PTX of every kernel for ``fma``. The kernels
-    compile at their first launch for each argument type, which :func:`launch` wraps.
+    ``-fma=0``; the PTX then has ``mul.rn`` and ``add.rn``, which ptxas never fuses either. The
+    kernels are compiled without link-time optimisation, whose linker would contract again.
+    ``tests/cuda_ptx.py`` checks the PTX of every kernel. One thread at a time holds the patch.
     """
     from numba.cuda.cudadrv import nvvm
 
-    original = nvvm.compile_ir
+    with _nvvm_lock:
+        original = nvvm.compile_ir
 
-    def compile_ir(llvmir, **options):
-        if not options.get("fastmath"):
-            options["fma"] = False
-        return original(llvmir, **options)
+        def compile_ir(llvmir, **options):
+            if not options.get("fastmath"):
+                options["fma"] = False
+            return original(llvmir, **options)
 
-    nvvm.compile_ir = compile_ir
-    try:
-        yield
-    finally:
-        nvvm.compile_ir = original
+        nvvm.compile_ir = compile_ir
+        try:
+            yield
+        finally:
+            nvvm.compile_ir = original
 
 
 def compile_for(kernel, *args) -> None:
@@ -357,11 +369,25 @@ def compile_for(kernel, *args) -> None:
         kernel.compile(tuple(kernel.typeof_pyval(a) for a in args))
 
 
+_configured: dict = {}
+
+
 def launch(kernel, cells: int, *args) -> None:
-    """Run ``kernel`` with one thread per cell of the block (``cells`` = R N^2), compiled without FMA."""
+    """Run ``kernel`` with one thread per cell of the block (``cells`` = R N^2).
+
+    The launch configuration is made once per kernel and grid. numba-cuda warns there about
+    grids of fewer than 128 blocks: a small scene (N = 32, one realization: 4 blocks) is such a
+    grid by design, and the warning is not shown.
+    """
     blocks = (cells + THREADS_PER_BLOCK - 1) // THREADS_PER_BLOCK
-    if SIMULATOR:
+    if SIMULATOR:  # its kernel[...] sets the grid on the kernel itself: nothing to keep
         kernel[blocks, THREADS_PER_BLOCK](*args)
         return
-    with without_fma():  # pragma: no cover - needs a CUDA device
-        kernel[blocks, THREADS_PER_BLOCK](*args)
+    key = (id(kernel), blocks)  # pragma: no cover - needs a CUDA device
+    configured = _configured.get(key)
+    if configured is None:
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="Grid size .* under-utilization")
+            configured = _configured[key] = kernel[blocks, THREADS_PER_BLOCK]
+    with without_fma():  # a kernel compiled by compile_for is only run
+        configured(*args)

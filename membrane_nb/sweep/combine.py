@@ -56,6 +56,7 @@ _KEPT_ATTRS = (
     "seed",
     "drive",
     "precision",
+    "backend",
     "velocity_definition",
     "units_note",
     "model_units_scales",
