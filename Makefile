@@ -4,14 +4,14 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: setup demo test test-all golden mutants lint format bench clean reproduce
+.PHONY: setup demo test test-all golden mutants lint format bench clean reproduce docs docs-figures
 
 setup: $(STAMP)
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e ".[test,dask,plot,cf,zarr,cuda]"
+	$(PY) -m pip install -q -e ".[test,dask,plot,cf,zarr,cuda,docs]"
 	touch $(STAMP)
 
 demo: $(STAMP)
@@ -45,8 +45,17 @@ format: $(STAMP)
 bench: $(STAMP)
 	$(PY) benchmarks/throughput.py
 
+# the panels that docs/reproduction.md shows: make reproduce's, copied into docs/figures
+docs-figures: reproduce
+	mkdir -p docs/figures
+	cp out/figures/*.png docs/figures/
+
+# the documentation site: docs/_build/html/index.html (warnings are errors; tests/test_site.py builds it too)
+docs: $(STAMP)
+	$(PY) -m sphinx -W --keep-going -q -b html docs docs/_build/html
+
 clean:
-	rm -rf out .pytest_cache
+	rm -rf out .pytest_cache docs/_build
 	find . -name __pycache__ -prune -exec rm -rf {} +
 
 # Runs every figure scene and draws every panel into out/figures (about 3 minutes on 2 cores).

@@ -142,7 +142,12 @@ def main(argv=None) -> int:
                 }
             )
     (out / "speed_accuracy.json").write_text(json.dumps(rows, indent=1))
-    lines = ["| scene | knob | setting | observable | relative error | seconds |", "|---|---|---|---|---|---|"]
+    lines = [
+        "# Speed against accuracy: every measurement",
+        "",
+        "| scene | knob | setting | observable | relative error | seconds |",
+        "|---|---|---|---|---|---|",
+    ]
     for r in rows:
         if "error" in r:
             lines.append(

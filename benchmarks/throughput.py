@@ -103,21 +103,23 @@ def main(argv=None) -> int:
     )
     plot(results["lattice size"], out / "throughput_vs_N.png")
     lines = [
+        "# Throughput tables",
+        "",
         f"Machine: {m['cpu']}, {m['threads']} threads ({m['parallelism']}); numba {m['numba']}; "
         f"numpy {m['numpy']}; Python {m['python']}.",
         "",
     ]
     for name, rows in results.items():
-        lines += [f"### {name}", "", table(rows), ""]
+        lines += [f"## {name}", "", table(rows), ""]
     if paths:
-        lines += ["### every path against LDM Euler (issue 16)", "", paths_table(paths), ""]
+        lines += ["## every path against LDM Euler (issue 16)", "", paths_table(paths), ""]
     lines += [
-        "### compilation",
+        "## compilation",
         "",
         f"First call in a fresh process: {comp['cold']:.1f} s with an empty cache, "
         f"{comp['cached']:.1f} s from numba's on-disk cache (both include importing the package).",
         "",
-        "### memory",
+        "## memory",
         "",
     ]
     for r in mem:

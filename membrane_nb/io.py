@@ -195,6 +195,20 @@ def write_netcdf(ds: xr.Dataset, path: str | Path, *, force: bool = True, classi
 
 
 def open_run(path: str | Path) -> xr.Dataset:
-    """Open a run's netCDF file (loads it into memory and closes the file)."""
+    """Open a run's netCDF file (loads it into memory and closes the file).
+
+    Examples
+    --------
+    >>> import tempfile, pathlib, membrane_nb
+    >>> from membrane_nb.io import write_netcdf
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "demo.nc"
+    >>> ds = membrane_nb.run("demo", N=8, realizations=2)
+    >>> _ = write_netcdf(ds, path)
+    >>> again = open_run(path)
+    >>> again.attrs["scene_name"], dict(again.sizes)["realization"]
+    ('demo', 2)
+    >>> bool((again.order_parameter == ds.order_parameter).all())
+    True
+    """
     with xr.open_dataset(path, engine="netcdf4") as ds:
         return ds.load()

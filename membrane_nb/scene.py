@@ -458,6 +458,16 @@ def load_scene(
     SceneError
         With a one-line message naming the key and what is allowed; its
         ``where`` names the file or built-in scene when the message does not.
+
+    Examples
+    --------
+    >>> scene = load_scene("demo", {"run.dt": 0.05, "model.N": 32})
+    >>> scene.model.N, scene.run.dt, scene.run.n_steps  # t_end = 500 in steps of 0.05
+    (32, 0.05, 10000)
+    >>> load_scene("demo", {"run.integrator": "rk4"})
+    Traceback (most recent call last):
+    ...
+    membrane_nb.params.SceneError: run.integrator: must be one of euler, heun, got 'rk4'
     """
     if isinstance(source, Scene):
         if not overrides:

@@ -14,6 +14,15 @@ def mean_sem(da: xr.DataArray, dim: str = "realization") -> xr.Dataset:
     Returns
     -------
     xarray.Dataset with ``mean`` and ``sem`` (sem is NaN for a single sample).
+
+    Examples
+    --------
+    The sample standard deviation of 1, 2, 3 is 1, so the standard error is 1/sqrt(3):
+
+    >>> import xarray as xr
+    >>> out = mean_sem(xr.DataArray([1.0, 2.0, 3.0], dims="realization"))
+    >>> float(out["mean"]), round(float(out["sem"]), 6)
+    (2.0, 0.57735)
     """
     n = da.sizes[dim]
     mean = da.mean(dim)
@@ -28,6 +37,14 @@ def power_law_fit(t: np.ndarray, y: np.ndarray) -> dict[str, float]:
     -------
     dict with ``exponent`` b, ``prefactor`` A, ``sqrt_slope`` s (least
     squares of y against t^(1/2)), ``points`` used.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = np.array([0.0, 1.0, 4.0, 9.0])  # t = 0 is left out of the log-log fit
+    >>> fit = power_law_fit(t, 3.0 * np.sqrt(t))
+    >>> round(fit["exponent"], 12), round(fit["prefactor"], 12), round(fit["sqrt_slope"], 12), fit["points"]
+    (0.5, 3.0, 3.0, 3)
     """
     t = np.asarray(t, dtype=np.float64)
     y = np.asarray(y, dtype=np.float64)
@@ -56,6 +73,14 @@ def traction_moments(ds: xr.Dataset, over: tuple[str, ...] = ("realization", "co
     Dataset with ``mean`` [f0], ``std`` [f0] (population) and
     ``excess_kurtosis`` [1] = m4 / m2^2 - 3 (0 for a Gaussian), over the
     remaining dims.
+
+    Examples
+    --------
+    >>> import membrane_nb
+    >>> ds = membrane_nb.run("demo", {"observe.traction": {"layers": [2, 3], "times": [500]}}, N=8, realizations=2)
+    >>> m = traction_moments(ds)
+    >>> m.excess_kurtosis.dims, m["std"].attrs["model_units"]  # CF units "1": values in model units
+    (('t_traction', 'layer', 'component'), 'f0')
     """
     t = ds["traction"]
     mean = t.mean(over)
@@ -81,6 +106,14 @@ def fit_order_parameter(ds: xr.Dataset) -> xr.Dataset:
     Dataset with ``exponent`` b, ``prefactor`` A of Phi = A t^b and
     ``sqrt_slope`` s of Phi = s t^(1/2), over the dims other than
     realization and time (see :func:`power_law_fit`).
+
+    Examples
+    --------
+    >>> import membrane_nb
+    >>> ds = membrane_nb.run("demo", N=8, realizations=2)
+    >>> fit = fit_order_parameter(ds)
+    >>> sorted(fit.data_vars), fit.exponent.attrs["long_name"]
+    (['exponent', 'prefactor', 'sqrt_slope'], 'b in Phi = A t^b')
     """
     Phi = ds["order_parameter"].mean("realization")
     tdim = "t_order_parameter"

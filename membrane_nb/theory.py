@@ -23,6 +23,17 @@ def chain_velocity(N: int, kappa0: float, c0: float, force: np.ndarray, t: float
     Returns
     -------
     (N,) velocity [a0/t0]
+
+    Examples
+    --------
+    A force only on row 0 first moves row 0 alone, at F/c0; a uniform force translates the
+    free chain rigidly at F/c0 at all times:
+
+    >>> import numpy as np
+    >>> chain_velocity(4, 1.0, 10.0, np.array([-1.0, 0.0, 0.0, 0.0]), 0.0).round(12) + 0.0
+    array([-0.1,  0. ,  0. ,  0. ])
+    >>> chain_velocity(4, 1.0, 10.0, np.full(4, -1.0), 50.0).round(12) + 0.0
+    array([-0.1, -0.1, -0.1, -0.1])
     """
     L = np.diag(np.full(N, -2.0)) + np.diag(np.ones(N - 1), 1) + np.diag(np.ones(N - 1), -1)
     L[0, 0] = L[-1, -1] = -1.0
@@ -33,7 +44,17 @@ def chain_velocity(N: int, kappa0: float, c0: float, force: np.ndarray, t: float
 def continuum_velocity(
     drive: str, n: np.ndarray, t: float, F0: float, c0: float, kappa0: float, xi: float = 5.0
 ) -> np.ndarray:
-    """Eq. 4 (LDM) or Eq. 3 (PM) at x = n + 1/2 for the infinite sheet [a0/t0]."""
+    """Eq. 4 (LDM) or Eq. 3 (PM) at x = n + 1/2 for the infinite sheet [a0/t0].
+
+    Examples
+    --------
+    With F0 = c0 = kappa0 = t = 1, Eq. 4 at x = 1/2 is -exp(-1/16) / sqrt(pi):
+
+    >>> import numpy as np
+    >>> v = continuum_velocity("ldm", np.array([0]), 1.0, F0=1.0, c0=1.0, kappa0=1.0)
+    >>> bool(np.isclose(v[0], -np.exp(-1 / 16) / np.sqrt(np.pi), rtol=1e-14))
+    True
+    """
     x = np.asarray(n, dtype=float) + 0.5
     if drive == "ldm":
         return -F0 / np.sqrt(c0 * np.pi * kappa0) * np.exp(-c0 * x**2 / (4 * kappa0 * t)) / np.sqrt(t)

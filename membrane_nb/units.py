@@ -38,10 +38,12 @@ def convert(value: float, units: str, *, traction: bool = False) -> tuple[float,
 
     Examples
     --------
+    1 f0 over a0^2 is 2e-6 N / (20 um)^2 = 5000 Pa, and 1 f0 t0/a0 is 2e-6 N x 36 s / 20 um = 3.6 N s/m:
+
     >>> convert(1e-3, "f0", traction=True)
-    (5.0, 'Pa')
+    (5.0..., 'Pa')
     >>> convert(10.0, "f0 t0/a0")  # the paper's c0 = 10
-    (36.0, 'N s/m')
+    (36.0..., 'N s/m')
     """
     if traction and units == "f0":
         return value * TRACTION_PA, "Pa"
@@ -74,6 +76,20 @@ def to_physical(ds: xr.Dataset) -> xr.Dataset:
     dimensionless ones are left alone. A converted variable loses ``model_units`` (its values
     are no longer in model units) and records it as ``converted_from_model_units``; the global
     attribute ``physical_units`` records the conversion. Converting twice changes nothing.
+
+    Examples
+    --------
+    A velocity of 1 a0/t0 is 20 um per 36 s, 2000 um/h:
+
+    >>> import numpy as np, membrane_nb
+    >>> ds = membrane_nb.run("demo", N=8, realizations=2)
+    >>> phys = to_physical(ds)
+    >>> phys.row_velocity.attrs["units"], phys.row_velocity.attrs["converted_from_model_units"]
+    ('um/h', 'a0/t0')
+    >>> bool(np.allclose(phys.row_velocity.values, 2000 * ds.row_velocity.values, rtol=1e-12, atol=0))
+    True
+    >>> phys.t_row_velocity.values.tolist(), phys.t_row_velocity.attrs["units"]  # t = 100 and 500 t0 of 36 s
+    ([1.0, 5.0], 'h')
     """
     out = ds.copy()
     for name in list(out.variables):

@@ -1,10 +1,10 @@
-"""The documented examples run: the doctests of membrane_nb.api, the tutorial's snippets, the sweep notebook.
+"""The documented examples run, scaled down: the tutorial's snippets, the sweep notebook, the finite-size fit.
 
 The tutorial's YAML files are scaled down (N = 16, 2 realizations) but its shell commands and Python
-snippets are read from the Markdown and run as written, in a temporary directory.
+snippets are read from the Markdown and run as written, in a temporary directory. The full-size
+guides, every docstring example and the Sphinx site are tested by tests/test_site.py.
 """
 
-import doctest
 import io
 import os
 import re
@@ -17,7 +17,6 @@ import pytest
 import xarray as xr
 import yaml
 
-import membrane_nb.api
 from membrane_nb.cli import main as cli_main
 
 matplotlib = pytest.importorskip("matplotlib")  # the "plot" extra
@@ -57,16 +56,6 @@ def scaled(yaml_text: str, overrides: dict) -> str:
     for section, values in overrides.items():
         raw.setdefault(section, {}).update(values)
     return yaml.safe_dump(raw, sort_keys=False)
-
-
-def test_api_doctests_pass():
-    out = io.StringIO()
-    runner = doctest.DocTestRunner(optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
-    for test in doctest.DocTestFinder().find(membrane_nb.api):
-        runner.run(test, out=out.write)
-    res = runner.summarize(verbose=False)
-    assert res.attempted >= 1, "membrane_nb.api has no doctest examples"
-    assert res.failed == 0, out.getvalue()
 
 
 @pytest.fixture(scope="module")

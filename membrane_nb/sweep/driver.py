@@ -282,7 +282,7 @@ def run_sweep(
     checkpoint_every: float | None = None,
     fmt: str = "netcdf",
 ) -> Path:
-    """Run every unfinished point of a sweep and write ``out_dir/sweep.nc`` (or ``out_dir/sweep.zarr``).
+    r"""Run every unfinished point of a sweep and write ``out_dir/sweep.nc`` (or ``out_dir/sweep.zarr``).
 
     Several sweeps may run into one folder at once (each point is run by one
     of them, see :func:`run_point`); each waits for the points the others are
@@ -329,6 +329,27 @@ def run_sweep(
         Points diverged; the message names the first (and how many more). The other points
         all ran first. Like an interruption, it carries ``sweep_note``: how many points are
         complete and kept for a rerun.
+
+    Examples
+    --------
+    Two values of xi on a small lattice (a few seconds):
+
+    >>> import pathlib, tempfile
+    >>> from membrane_nb.sweep import load_sweep, open_sweep, run_sweep
+    >>> folder = pathlib.Path(tempfile.mkdtemp())
+    >>> _ = (folder / "xi.yaml").write_text(
+    ...     "scene: demo\n"
+    ...     "set: {model.N: 8, model.drive: pm, run.t_end: 10, run.realizations: 2,"
+    ...     " observe.row_velocity.times: [10], observe.order_parameter.every: 5}\n"
+    ...     "grid: {xi: [2.0, 5.0]}\n"
+    ... )
+    >>> path = run_sweep(load_sweep(folder / "xi.yaml"), folder / "out", progress=False)
+    >>> path.name
+    'sweep.nc'
+    >>> sw = open_sweep(path)
+    >>> sw.order_parameter.dims, sw.xi.values.tolist()
+    (('xi', 'realization', 't_order_parameter'), [2.0, 5.0])
+    >>> sw.close()
     """
     if fmt not in FORMATS:
         raise SceneError(f"--format: must be one of {', '.join(FORMATS)}, got {fmt!r}")
