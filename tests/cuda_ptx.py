@@ -6,7 +6,8 @@ its compute capability, which is given here as 9.0 (an H100). Each kernel is bui
 dispatcher builds it before the first launch (its own target options, within ``without_fma``),
 and the PTX that goes to the assembler is searched for ``fma`` instructions and for multiplies
 and adds without ``.rn``, which ptxas may still fuse. One line per kernel,
-``<kernel> <precision> <kappa> <rest> lto=<bool> fma=<count> unrounded=<count>``; exit 1 if any
+``<kernel> <precision> <kappa> <rest> lto=<bool> fma=<count> unrounded=<count> fmax=<count>``
+(``fmax``: float max instructions, which return the other operand of a NaN); exit 1 if any
 kernel failed to compile. With ``--contract`` it builds the float32 Euler kernel the way
 numba-cuda would by default (NVVM's ``-fma=1``, link-time optimisation by nvJitLink): the counts
 are then not zero, so the check can see a contraction.
@@ -24,6 +25,7 @@ import types
 
 os.environ["NUMBA_ENABLE_CUDASIM"] = "0"
 FMA = re.compile(r"^\s*fma\.", re.M)  # a PTX fused multiply-add instruction
+FMAX = re.compile(r"^\s*max\.(?:\w+\.)?f(?:32|64)\s", re.M)  # libdevice's fmax: drops a NaN
 LOOSE = re.compile(r"^\s*(?:mul|add|sub)\.f(?:32|64)\s", re.M)  # no .rn: ptxas may fuse it into an FMA
 
 
@@ -78,7 +80,10 @@ def main(argv: list[str]) -> int:
                     print(f"{label} failed: {type(exc).__name__}: {str(exc).splitlines()[0]}")
                     failed += 1
                     continue
-                print(f"{label} lto={lto} fma={len(FMA.findall(ptx))} unrounded={len(LOOSE.findall(ptx))}")
+                counts = (
+                    f"fma={len(FMA.findall(ptx))} unrounded={len(LOOSE.findall(ptx))} fmax={len(FMAX.findall(ptx))}"
+                )
+                print(f"{label} lto={lto} {counts}")
     return 1 if failed else 0
 
 

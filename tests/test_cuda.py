@@ -183,6 +183,24 @@ def test_blocks_are_sized_from_the_free_device_memory(monkeypatch):
         backend.DeviceState(state)
 
 
+def test_the_device_max_has_the_cpu_rule_for_nan_and_signed_zeros():
+    """numba-cuda's max would be libdevice's fmax (the non-NaN operand); the force law uses the CPU's rule."""
+    import math
+
+    cpu_max = numba.njit(lambda a, b: max(a, b))
+    for a, b in [
+        (math.nan, 1.0),
+        (1.0, math.nan),
+        (-0.0, 0.0),
+        (0.0, -0.0),
+        (1.0, 2.0),
+        (2.0, 1.0),
+        (math.inf, math.nan),
+    ]:
+        x, y = K._max_as_on_the_cpu(a, b), cpu_max(a, b)
+        assert (math.isnan(x) and math.isnan(y)) or (x == y and math.copysign(1, x) == math.copysign(1, y)), (a, b)
+
+
 def test_a_sweep_runs_unchanged_on_the_device(tmp_path):
     import xarray as xr
 
@@ -261,8 +279,13 @@ def test_ctrl_c_during_the_launches_takes_effect_after_the_chunk():
         return K.launch(kernel, cells, *args)
 
     device._launch = launch
-    with pytest.raises(KeyboardInterrupt):
-        ens.advance(4)
+    # Ctrl-C's usual handler, also where this process was started with SIGINT ignored (nohup, &)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            ens.advance(4)
+    finally:
+        signal.signal(signal.SIGINT, previous)
     assert len(launches) == 8  # predictor and corrector of all four steps ran first
     device.pull(ens.state)
     np.testing.assert_array_equal(ens.state.u, cpu.state.u)
@@ -340,11 +363,11 @@ def test_every_kernel_compiles_for_the_device_without_fused_multiply_adds():
         pytest.skip("numba-cuda without the CUDA toolkit (pip install 'membrane_nb[cuda]')")
     assert p.returncode == 0, p.stdout + p.stderr
     lines = p.stdout.splitlines()
-    assert len(lines) == 16 and all(line.endswith(" lto=False fma=0 unrounded=0") for line in lines), p.stdout
+    assert len(lines) == 16 and all(line.endswith(" lto=False fma=0 unrounded=0 fmax=0") for line in lines), p.stdout
     # the count sees contractions: NVVM's default contracts the float32 Box-Muller polynomials
     c = subprocess.run([sys.executable, "-m", "tests.cuda_ptx", "--contract"], capture_output=True, text=True)
     assert c.returncode == 0, c.stdout + c.stderr
-    counts = dict(kv.split("=") for kv in c.stdout.split()[-3:])
+    counts = dict(kv.split("=") for kv in c.stdout.split()[-4:])
     assert counts["lto"] == "True" and int(counts["fma"]) > 0 and int(counts["unrounded"]) > 0, c.stdout
 
 

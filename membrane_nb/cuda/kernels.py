@@ -18,7 +18,8 @@ copied unchanged.
 The random numbers are the CPU engine's: :func:`_retarget` compiles the pure functions of
 :mod:`membrane_nb.kernels.counter_rng` (and the force law :func:`~membrane_nb.kernels.bonds.spring`)
 from their Python source as device functions, with ``np.sqrt`` replaced by ``math.sqrt`` (both
-correctly rounded) and the float32 bit casts by libdevice's. Under numba-cuda's simulator
+correctly rounded), the float32 bit casts by libdevice's and ``max`` by one with the CPU's NaN
+rule (:func:`_max_as_on_the_cpu`). Under numba-cuda's simulator
 (``NUMBA_ENABLE_CUDASIM=1``) the same source runs as Python with NumPy scalars.
 
 Nothing here knows of scenes, states or datasets: :mod:`membrane_nb.cuda.backend` calls these
@@ -64,6 +65,16 @@ def _numpy_on_device() -> types.ModuleType:
     return mod
 
 
+def _max_as_on_the_cpu(a, b):
+    """``max(a, b)`` as numba's CPU target and Python compute it: a NaN first argument is the result.
+
+    numba-cuda lowers ``max`` of two floats to libdevice's ``fmax``, which returns the other
+    argument when one is NaN; the force law's ``max(d^2, tiny)`` would then turn a NaN bond length
+    into a finite one where the CPU gives NaN.
+    """
+    return a if not (a < b) else b
+
+
 def _quiet(func):
     """``func`` with uint64 wrap-around warnings off (simulated threads start with NumPy's defaults)."""
 
@@ -105,6 +116,7 @@ else:  # pragma: no cover - needs a CUDA device or its toolkit
         "np": _numpy_on_device(),
         "float32_bits": cuda.libdevice.float_as_int,
         "bits_float32": cuda.libdevice.int_as_float,
+        "max": _device(_max_as_on_the_cpu),
     }
 
 _rng = _retarget(counter_rng, RNG_FUNCTIONS, _device, _REPLACE)
