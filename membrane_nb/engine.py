@@ -81,6 +81,24 @@ class Ensemble:
         The schedule and the records (:mod:`membrane_nb.observer`).
     clock : Clock
         Kernel and compilation time so far.
+    u, status, step, time
+        The state's displacements (R, 2, N, N) [a0], status per realization, step and time [t0]
+        (``u`` and ``status`` copied back first when the state is on a GPU).
+
+    Examples
+    --------
+    Advance 3 realizations of a small scene by hand, then record a run's observables:
+
+    >>> from membrane_nb import Ensemble, load_scene
+    >>> ens = Ensemble(load_scene("demo", {"model.N": 8, "run.realizations": 3}))
+    >>> ens.u.shape, ens.step
+    ((3, 2, 8, 8), 0)
+    >>> ens.advance(10)
+    >>> ens.step, ens.time
+    (10, 1.0)
+    >>> result = Ensemble(load_scene("demo", {"model.N": 8, "run.realizations": 3})).run()
+    >>> sorted(result.data), result.times["order_parameter"][:3].tolist()
+    (['order_parameter', 'row_order_parameter', 'row_velocity'], [0.0, 5.0, 10.0])
     """
 
     def __init__(self, scene: Scene, disorder: Disorder | None = None) -> None:

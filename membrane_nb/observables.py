@@ -549,8 +549,14 @@ def reference_markdown() -> str:
     ]
     for key, o in OBSERVABLES.items():
         for v in o.variables:
-            lines.append(f"| `{key}` | `{v.name}` | {', '.join(v.dims)} | {v.model_units} | {v.long_name} |")
+            dims = ", ".join(v.dims)
+            lines.append(f"| `{key}` | `{v.name}` | {dims} | {v.model_units} | {table_text(v.long_name)} |")
     return "\n".join(lines) + "\n"
+
+
+def table_text(text: str) -> str:
+    """``text`` for a cell of a Markdown table: ``|`` would end the cell and ``**`` start bold text."""
+    return text.replace("|", "\\|").replace("*", "\\*")
 
 
 if __name__ == "__main__":

@@ -512,13 +512,14 @@ def keys_markdown() -> str:
     """The key tables of docs/scenes.md, from the fields of ``params`` and the observable registry."""
     from . import observables as obs
 
+    cell = obs.table_text
     lines = [KEYS_BEGIN, ""]
     for section, cls in (("model", ModelParams), ("run", RunParams)):
         lines += [f"## {section}", "", "| key | default | units | allowed | meaning |", "|---|---|---|---|---|"]
         for f in dataclasses.fields(cls):
             md = f.metadata
             units = "" if md["units"] in ("", "1") and md["kind"] in ("str", "bool") else md["units"]
-            lines.append(f"| `{f.name}` | {_default(f)} | {units} | {md['allowed']} | {md['doc']} |")
+            lines.append(f"| `{f.name}` | {_default(f)} | {units} | {cell(md['allowed'])} | {cell(md['doc'])} |")
         lines.append("")
     lines += [
         "## observe",
@@ -531,17 +532,17 @@ def keys_markdown() -> str:
     ]
     for key, o in obs.OBSERVABLES.items():
         variables = ", ".join(f"`{v.name}` ({', '.join(v.dims)})" for v in o.variables)
-        lines.append(f"| `{key}` | {o.form} | {o.doc} | {variables} |")
+        lines.append(f"| `{key}` | {cell(o.form)} | {cell(o.doc)} | {variables} |")
     for f in dataclasses.fields(ObserveParams):
         md = f.metadata
         if md.get("kind"):
-            lines.append(f"| `{f.name}` | {md['allowed']} (default {_default(f)}) | {md['doc']} | |")
+            lines.append(f"| `{f.name}` | {cell(md['allowed'])} (default {_default(f)}) | {cell(md['doc'])} | |")
     lines += ["", "Keys of the observe entries:", ""]
     lines += ["| entry | key | units | allowed | meaning |", "|---|---|---|---|---|"]
     for key, o in obs.OBSERVABLES.items():
         for g in dataclasses.fields(o.spec) if o.spec else ():
             md = g.metadata
-            lines.append(f"| `{key}` | `{g.name}` | {md['units']} | {md['allowed']} | {md['doc']} |")
+            lines.append(f"| `{key}` | `{g.name}` | {md['units']} | {cell(md['allowed'])} | {cell(md['doc'])} |")
     lines += ["", KEYS_END]
     return "\n".join(lines) + "\n"
 

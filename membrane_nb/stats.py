@@ -13,7 +13,8 @@ def mean_sem(da: xr.DataArray, dim: str = "realization") -> xr.Dataset:
 
     Returns
     -------
-    xarray.Dataset with ``mean`` and ``sem`` (sem is NaN for a single sample).
+    xarray.Dataset
+        ``mean`` and ``sem`` over the other dims (``sem`` is NaN for a single sample).
 
     Examples
     --------
@@ -33,10 +34,16 @@ def mean_sem(da: xr.DataArray, dim: str = "realization") -> xr.Dataset:
 def power_law_fit(t: np.ndarray, y: np.ndarray) -> dict[str, float]:
     """Fit y = A t^b on t > 0, y > 0 (least squares in log-log), and y = s t^(1/2) through the origin.
 
+    Parameters
+    ----------
+    t, y : (T,) array
+        Times [t0] and values; points with t <= 0 or y <= 0 are left out.
+
     Returns
     -------
-    dict with ``exponent`` b, ``prefactor`` A, ``sqrt_slope`` s (least
-    squares of y against t^(1/2)), ``points`` used.
+    dict
+        ``exponent`` b, ``prefactor`` A, ``sqrt_slope`` s (least squares of y against t^(1/2))
+        and the number of ``points`` used; NaN where fewer than two points remain.
 
     Examples
     --------
@@ -64,15 +71,17 @@ def traction_moments(ds: xr.Dataset, over: tuple[str, ...] = ("realization", "co
 
     Parameters
     ----------
-    ds : Dataset with ``traction`` (any leading sweep dims, then realization,
-        t_traction, layer, column, component)
-    over : dims pooled into each sample
+    ds : xarray.Dataset
+        With ``traction`` (any leading sweep dims, then realization, t_traction, layer, column,
+        component).
+    over : tuple of str
+        The dims pooled into each sample.
 
     Returns
     -------
-    Dataset with ``mean`` [f0], ``std`` [f0] (population) and
-    ``excess_kurtosis`` [1] = m4 / m2^2 - 3 (0 for a Gaussian), over the
-    remaining dims.
+    xarray.Dataset
+        ``mean`` [f0], ``std`` [f0] (population) and ``excess_kurtosis`` [1] = m4 / m2^2 - 3
+        (0 for a Gaussian), over the remaining dims.
 
     Examples
     --------
@@ -101,11 +110,17 @@ def traction_moments(ds: xr.Dataset, over: tuple[str, ...] = ("realization", "co
 def fit_order_parameter(ds: xr.Dataset) -> xr.Dataset:
     """Power-law fit of the realization-mean Phi(t) at every sweep point.
 
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A run or sweep dataset with ``order_parameter``.
+
     Returns
     -------
-    Dataset with ``exponent`` b, ``prefactor`` A of Phi = A t^b and
-    ``sqrt_slope`` s of Phi = s t^(1/2), over the dims other than
-    realization and time (see :func:`power_law_fit`).
+    xarray.Dataset
+        ``exponent`` b and ``prefactor`` A of Phi = A t^b, and ``sqrt_slope`` s of
+        Phi = s t^(1/2), over the dims other than realization and time (see
+        :func:`power_law_fit`).
 
     Examples
     --------

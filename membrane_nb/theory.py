@@ -18,11 +18,21 @@ def chain_velocity(N: int, kappa0: float, c0: float, force: np.ndarray, t: float
 
     Parameters
     ----------
-    N : rows; kappa0 [f0/a0]; c0 [f0 t0/a0]; force : (N,) mean force per row [f0]; t [t0]
+    N : int
+        Number of rows.
+    kappa0 : float
+        Stiffness [f0/a0].
+    c0 : float
+        Substrate friction [f0 t0/a0].
+    force : (N,) array
+        Mean force on each row [f0].
+    t : float
+        Time [t0].
 
     Returns
     -------
-    (N,) velocity [a0/t0]
+    (N,) array
+        Velocity of each row [a0/t0].
 
     Examples
     --------
@@ -45,6 +55,27 @@ def continuum_velocity(
     drive: str, n: np.ndarray, t: float, F0: float, c0: float, kappa0: float, xi: float = 5.0
 ) -> np.ndarray:
     """Eq. 4 (LDM) or Eq. 3 (PM) at x = n + 1/2 for the infinite sheet [a0/t0].
+
+    Parameters
+    ----------
+    drive : {"ldm", "pm"}
+    n : array
+        Rows.
+    t : float
+        Time [t0].
+    F0 : float
+        Drive amplitude [f0].
+    c0 : float
+        Substrate friction [f0 t0/a0].
+    kappa0 : float
+        Stiffness [f0/a0].
+    xi : float
+        PM decay length [a0] (unused for LDM).
+
+    Returns
+    -------
+    array like ``n``
+        Mean velocity along x [a0/t0].
 
     Examples
     --------

@@ -59,6 +59,11 @@ def model_units(attrs: dict) -> str | None:
     ``units = "1"`` with ``model_units`` (files of this version), or a model unit in ``units``
     itself (older files). A variable already converted by :func:`to_physical` has a physical
     ``units`` and gives None.
+
+    Examples
+    --------
+    >>> model_units({"units": "1", "model_units": "a0/t0"}), model_units({"units": "um/h"}), model_units({"units": "1"})
+    ('a0/t0', None, None)
     """
     units = attrs.get("units")
     if units == "1":

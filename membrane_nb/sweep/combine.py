@@ -45,6 +45,7 @@ from .layout import (
     region,
     shape_keys,
 )
+from .zarrstore import DONE
 
 # point-file attributes that are the same at every grid point and describe the whole sweep
 _KEPT_ATTRS = (
@@ -337,7 +338,23 @@ def write_combined(cfg, out_dir: str | Path, path: str | Path) -> Path:
 
 
 def open_sweep(path: str | Path) -> xr.Dataset | xr.DataTree:
-    """Open a combined sweep: a dataset, or a tree (``xarray.DataTree``) when the grid varies ``N``."""
-    with xr.open_dataset(path, engine="netcdf4") as root:
+    """Open a combined sweep: a dataset, or a tree (``xarray.DataTree``) when the grid varies ``N``.
+
+    Parameters
+    ----------
+    path : path
+        ``sweep.nc``, or the folder ``sweep.zarr`` of ``--format zarr``; both open lazily.
+
+    Returns
+    -------
+    xarray.Dataset or xarray.DataTree
+        The grid axes first in every variable (docs/sweeps.md). A Zarr store's completion marks
+        (``point_done``) are left out. :func:`run_sweep`'s example opens one.
+    """
+    path = Path(path)
+    engine = "zarr" if path.is_dir() or path.suffix == ".zarr" else "netcdf4"
+    with xr.open_dataset(path, engine=engine) as root:
         tree = "sweep_groups" in root.attrs
-    return xr.open_datatree(path, engine="netcdf4") if tree else xr.open_dataset(path, engine="netcdf4")
+    if tree:
+        return xr.open_datatree(path, engine=engine)
+    return xr.open_dataset(path, engine=engine).drop_vars(DONE, errors="ignore")

@@ -205,7 +205,24 @@ def _same_value(a, b) -> bool:
 
 
 def load_sweep(path: str | Path) -> SweepConfig:
-    """Read and check a sweep file."""
+    """Read and check a sweep file.
+
+    Parameters
+    ----------
+    path : path
+        A YAML file with ``scene``, optional ``set`` and ``grid`` (docs/sweeps.md).
+
+    Returns
+    -------
+    SweepConfig
+        The base scene, the overrides and the grid, every point checked; :func:`run_sweep` runs
+        it (its example shows both).
+
+    Raises
+    ------
+    SceneError
+        One line naming the file and the key, for anything the sweep or one of its points gets wrong.
+    """
     path = Path(path)
     text = read_text(path, what="sweep")
     try:
