@@ -88,6 +88,9 @@ def test_the_combined_file_does_not_depend_on_the_order_points_finish(tiny, tmp_
     zpath = run_sweep(cfg, zout, progress=False, fmt="zarr")
     with xr.open_zarr(zpath) as z, xr.open_dataset(tmp / "nc" / "sweep.nc") as b:
         _same(z.load(), b.load())
+    with open_sweep(zpath) as z, xr.open_dataset(tmp / "nc" / "sweep.nc") as b:  # the store, without its marks
+        assert "point_done" not in z and set(z.data_vars) == set(b.data_vars)
+        np.testing.assert_array_equal(z.traction.values, b.traction.values)
     with xr.open_dataset(path) as a, xr.open_dataset(tmp / "nc" / "sweep.nc") as b:
         _same(a.load(), b.load())
         # and each grid cell holds the point that was run for it (read from its own file)
@@ -292,6 +295,7 @@ def test_n_in_the_grid_gives_a_tree_of_ordinary_sweeps_and_a_root_over_n(tmp_pat
     # the same tree in Zarr, computed afresh
     zpath = run_sweep(cfg, tmp_path / "ztree", progress=False, fmt="zarr")
     ztree = xr.open_datatree(zpath, engine="zarr")
+    assert set(open_sweep(zpath).children) == {"N6", "N8"}  # open_sweep gives the tree of a store too
     for g in ("/", "/N6", "/N8"):
         _same(ztree[g].to_dataset(inherit=False).load(), tree[g].to_dataset(inherit=False).load())
     # N alone: groups without grid dims, in both formats
