@@ -76,9 +76,9 @@ class Ensemble:
     Attributes
     ----------
     state : State
-        What the kernels advance (:mod:`membrane_nb.state`).
+        What the kernels advance (``membrane_nb.state``).
     observer : Observer
-        The schedule and the records (:mod:`membrane_nb.observer`).
+        The schedule and the records (``membrane_nb.observer``).
     clock : Clock
         Kernel and compilation time so far.
     u, status, step, time
@@ -129,7 +129,7 @@ class Ensemble:
         return self.state.time
 
     def advance(self, nsteps: int) -> None:
-        """Advance every realization by ``nsteps`` steps; raise on divergence (see :func:`dynamics.advance`)."""
+        """Advance every realization by ``nsteps`` steps; raise on divergence (see ``membrane_nb.dynamics.advance``)."""
         dynamics.advance(self.state, nsteps, self.clock)
 
     def spring_forces(self) -> np.ndarray:
@@ -158,7 +158,7 @@ class Ensemble:
         progress : callable or bool, optional
             Called as ``progress(step, end)`` at the start and after every piece of work (at
             most about 100 per run without check-points); True draws a tqdm bar
-            (:func:`membrane_nb.progress.bar`). A resumed run starts at its resumed step.
+            (``membrane_nb.progress.bar``). A resumed run starts at its resumed step.
         stop_step : int, optional
             Stop after this step instead (observations up to it are recorded),
             for example to write a check-point and continue later.

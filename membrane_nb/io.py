@@ -172,7 +172,7 @@ def _fits_netcdf3(ds: xr.Dataset) -> bool:
 
 
 def write_netcdf(ds: xr.Dataset, path: str | Path, *, force: bool = True, classic: bool = False) -> Path:
-    """Write ``ds`` to ``path`` atomically (see :func:`membrane_nb.files.atomic_write`).
+    """Write ``ds`` to ``path`` atomically (see ``membrane_nb.files.atomic_write``).
 
     ``classic`` writes the netCDF-3 64-bit-offset format instead of netCDF-4 (HDF5): the same
     variables, attributes and values as xarray reads them, about twice as fast for files of

@@ -388,7 +388,7 @@ class ObserveParams:
     """What to record: the requested observables and how velocities are measured.
 
     ``requested`` pairs the scene key of each requested observable (see
-    :data:`membrane_nb.observables.OBSERVABLES`) with its spec (a :class:`Times`) or with True
+    ``membrane_nb.observables.OBSERVABLES``) with its spec (a :class:`Times`) or with True
     for one without times (``network``, ``final_state``); a mapping given here is stored as such pairs, so that
     a scene stays hashable. An observable that is not requested is not computed at all;
     ``observe.<key>`` reads its spec, or None (False for ``network`` and ``final_state``).

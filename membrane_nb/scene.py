@@ -448,7 +448,7 @@ def load_scene(
     ----------
     source : str, path, mapping or Scene
         A built-in scene name (see ``membrane-nb scenes``), a YAML file, the
-        already-parsed mapping, or a validated :class:`Scene` (returned as it is
+        already-parsed mapping, or a validated :class:`~membrane_nb.params.Scene` (returned as it is
         when there are no overrides).
     overrides : mapping, optional
         Dotted keys to set, e.g. ``{"run.dt": 0.05, "model.c0": 7}``.

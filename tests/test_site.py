@@ -60,6 +60,8 @@ PAGES = (
     "testing",
     "CHANGELOG",
     "api",
+    "_generated/cli",
+    "examples",
 )
 
 
@@ -121,6 +123,8 @@ def test_the_site_has_every_page_and_the_api_reference(site):
     index = (site / "index.html").read_text()
     assert 'id="quick-start"' in index and 'id="using-it"' in index  # the README
     assert "where the kernels run" in (site / "scenes.html").read_text()  # the generated key reference
+    cli = (site / "_generated" / "cli.html").read_text()
+    assert "membrane-nb sweep" in cli and "--checkpoint-every" in cli  # every command's --help
 
 
 def test_every_internal_link_of_the_site_resolves(site):

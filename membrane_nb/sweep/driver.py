@@ -111,7 +111,7 @@ def run_point(
         cannot be (another package version, a damaged file) is removed and the point run from
         the start, which the returned ``note`` says.
     store : str, optional
-        A Zarr store (``DIR/sweep.zarr``, see :mod:`membrane_nb.sweep.zarrstore`): the point is
+        A Zarr store (``DIR/sweep.zarr``, see ``membrane_nb.sweep.zarrstore``): the point is
         written into its region there, not into a point file. A finished point file of the point
         is copied into the store instead of being run again.
 
@@ -285,7 +285,7 @@ def run_sweep(
     r"""Run every unfinished point of a sweep and write ``out_dir/sweep.nc`` (or ``out_dir/sweep.zarr``).
 
     Several sweeps may run into one folder at once (each point is run by one
-    of them, see :func:`run_point`); each waits for the points the others are
+    of them, see :func:`~membrane_nb.sweep.driver.run_point`); each waits for the points the others are
     running before it combines.
 
     Parameters
@@ -308,13 +308,13 @@ def run_sweep(
         Replace a ``sweep.nc`` (or ``sweep.zarr``) in ``out_dir`` that belongs to a different sweep.
     checkpoint_every : float, optional
         Check-point every running point every that many seconds of wall time
-        (``point-<key>.nc.checkpoint`` in ``out_dir``, see :func:`run_point`), so that a
+        (``point-<key>.nc.checkpoint`` in ``out_dir``, see :func:`~membrane_nb.sweep.driver.run_point`), so that a
         killed sweep loses at most that much of each point it was running. A resumed sweep
         continues every point that has a check-point from it.
     fmt : {"netcdf", "zarr"}
         ``netcdf``: a file per point, combined into ``sweep.nc`` at the end (streaming, see
-        :mod:`membrane_nb.sweep.combine`). ``zarr``: every point written into its region of
-        ``sweep.zarr`` by the process that ran it (:mod:`membrane_nb.sweep.zarrstore`), no point
+        ``membrane_nb.sweep.combine``). ``zarr``: every point written into its region of
+        ``sweep.zarr`` by the process that ran it (``membrane_nb.sweep.zarrstore``), no point
         files.
 
     Returns
