@@ -72,10 +72,13 @@ def device_name() -> str:
 
 def bytes_per_realization(state) -> int:
     """Device memory one realization needs [bytes]: its displacement buffers and its bond arrays."""
-    n = state.u[0].nbytes
-    buffers = 3 if state.scene.run.integrator == "heun" else 2
     per_bond = sum(x[0].nbytes for x in (state.kappa, state.rest) if isinstance(x, np.ndarray))
-    return buffers * n + per_bond + 8 + 8  # + status, key
+    return _buffers(state) * state.u[0].nbytes + per_bond + 8 + 8  # + status, key
+
+
+def _buffers(state) -> int:
+    """Displacement buffers per realization: u and the new u, and u* for Heun."""
+    return 3 if state.scene.run.integrator == "heun" else 2
 
 
 class DeviceState:
@@ -123,6 +126,7 @@ class DeviceState:
         self._k = kernels.kernels(isinstance(state.kappa, np.ndarray), isinstance(state.rest, np.ndarray))
         self._launch = kernels.launch
         self._compile_for = kernels.compile_for
+        self._heun = state.scene.run.integrator == "heun"
         self.max_chunk_steps = MAX_CHUNK_STEPS
         self._arrays: dict | None = None  # one block's device arrays, allocated once
         self._view: dict | None = None  # the resident block's views of them
@@ -139,7 +143,7 @@ class DeviceState:
         c = state.const
         n = self.blocks[0][1] - self.blocks[0][0]
         shape = (n, *state.u.shape[1:])
-        buffers = 3 if self._heun(state) else 2
+        buffers = _buffers(state)
 
         def bond(x):
             return cuda.device_array((n, *x.shape[1:]), x.dtype) if isinstance(x, np.ndarray) else x
@@ -167,14 +171,12 @@ class DeviceState:
 
         view = dict(a, u=[part(b) for b in a["u"]], keys=part(a["keys"]), status=part(a["status"]))
         for name in ("kappa", "rest"):
-            if isinstance(getattr(state, name), np.ndarray):
-                view[name] = part(a[name])
-        self._current = 0
-        view["u"][0].copy_to_device(state.u[r0:r1])
-        for name in ("kappa", "rest"):
             x = getattr(state, name)
             if isinstance(x, np.ndarray):
+                view[name] = part(a[name])
                 view[name].copy_to_device(np.ascontiguousarray(x[r0:r1]))
+        self._current = 0
+        view["u"][0].copy_to_device(state.u[r0:r1])
         view["keys"].copy_to_device(state.keys[r0:r1])
         view["status"].copy_to_device(state.status[r0:r1])
         if self.resident:
@@ -182,14 +184,15 @@ class DeviceState:
             self._on_device = True
         return view
 
-    def _download(self, state, a: dict, r0: int, r1: int, current: int) -> None:
-        a["u"][current].copy_to_host(state.u[r0:r1])
-        a["status"].copy_to_host(state.status[r0:r1])
-
     def pull(self, state) -> None:
-        """Copy the displacements and the status back to the host when the device's are newer."""
+        """Copy the displacements back to the host when the device's are newer.
+
+        ``state.status`` is always current: every :meth:`advance` copies it back for the
+        divergence check.
+        """
         if self._host_stale:
-            self._download(state, self._view, *self.blocks[0], self._current)
+            r0, r1 = self.blocks[0]
+            self._view["u"][self._current].copy_to_host(state.u[r0:r1])
             self._host_stale = False
 
     def host_changed(self) -> None:
@@ -198,10 +201,6 @@ class DeviceState:
         self._host_stale = False
 
     # -- kernels -----------------------------------------------------------------------------
-
-    @staticmethod
-    def _heun(state) -> bool:
-        return state.scene.run.integrator == "heun"
 
     def _compile(self, name: str, args: tuple, clock) -> None:
         """Compile kernel ``name`` for the types of ``args`` once; the time counts as compilation."""
@@ -239,7 +238,7 @@ class DeviceState:
         t0 = None
         for s in range(nsteps):
             step = state.step + s
-            if self._heun(state):
+            if self._heun:
                 star, nxt = (cur + 1) % 3, (cur + 2) % 3  # u, u* and the new u rotate through 3 buffers
                 pred = (u[cur], u[star], kap, rest, *common, step, c.dt_c0, c.h, c.tiny, status)
                 corr = (u[cur], u[star], u[nxt], kap, rest, *common, step, half, c.h, c.tiny, c.limit, status)
@@ -264,7 +263,7 @@ class DeviceState:
             self._current = cur
             self._host_stale = True
         else:
-            self._download(state, a, r0, r1, cur)
+            u[cur].copy_to_host(state.u[r0:r1])
         return seconds
 
     def spring_forces(self, state, clock=None) -> np.ndarray:

@@ -212,15 +212,51 @@ def _noise(key, step, n, m, N):
 _noise = _device(_noise)
 
 
-def _cell_of(i, N):
-    """(r, n, m) of thread ``i``."""
+def _thread_cell(u):
+    """(r, n, m) of this thread's cell of the block ``u`` (R, 2, N, N); r = -1 beyond its R N^2 cells."""
+    N = u.shape[3]
+    i = cuda.grid(1)
+    if i >= u.shape[0] * N * N:
+        return -1, 0, 0
     r = i // (N * N)
     c = i - r * (N * N)
     n = c // N
     return r, n, c - n * N
 
 
-_cell_of = _device(_cell_of)
+def _stopped(status, r, step):
+    """Realization r diverged at an earlier step (a write at this step does not stop the others)."""
+    s = status[r]
+    return s >= 0 and s < step
+
+
+def _copy_cell(u, out, r, n, m):
+    """out[r, :, n, m] = u[r, :, n, m]: a cell that does not move at this step."""
+    out[r, 0, n, m] = u[r, 0, n, m]
+    out[r, 1, n, m] = u[r, 1, n, m]
+
+
+def _increment(key, amp_n, step, n, m, N, n_noise, zero):
+    """The noise displacement (x, y) of cell (n, m) at ``step``: amp_n Z, or ``zero`` on a row without noise."""
+    if n < n_noise:
+        z0, z1 = _noise(key, step, n, m, N)
+        return amp_n * z0, amp_n * z1
+    return zero, zero
+
+
+def _store_checked(out, r, n, m, x, y, limit, status, step):
+    """out[r, :, n, m] = (x, y); a value that is non-finite or beyond ``limit`` sets ``status[r] = step``."""
+    out[r, 0, n, m] = x
+    out[r, 1, n, m] = y
+    if not (abs(x) < limit) or not (abs(y) < limit):
+        status[r] = step
+
+
+_thread_cell = _device(_thread_cell)
+_stopped = _device(_stopped)
+_copy_cell = _device(_copy_cell)
+_increment = _device(_increment)
+_store_checked = _device(_store_checked)
 
 
 def _make_kernels(kap_array: bool, rest_array: bool) -> types.SimpleNamespace:
@@ -229,89 +265,55 @@ def _make_kernels(kap_array: bool, rest_array: bool) -> types.SimpleNamespace:
 
     def euler(u, out, kap, rest, drive, amp, n_noise, n_mobile, keys, step, dt_c0, h, tiny, limit, status):
         """One Euler-Maruyama step of every realization of the block: u -> out."""
+        r, n, m = _thread_cell(u)
+        if r < 0:
+            return
+        if _stopped(status, r, step) or n >= n_mobile:
+            _copy_cell(u, out, r, n, m)
+            return
         N = u.shape[3]
-        i = cuda.grid(1)
-        if i >= u.shape[0] * N * N:
-            return
-        r, n, m = _cell_of(i, N)
-        s = status[r]
-        if (s >= 0 and s < step) or n >= n_mobile:
-            out[r, 0, n, m] = u[r, 0, n, m]
-            out[r, 1, n, m] = u[r, 1, n, m]
-            return
         fx, fy = cell_force(u, kap, rest, r, n, m, N, drive[n], h, tiny)
-        if n < n_noise:
-            z0, z1 = _noise(keys[r], step, n, m, N)
-            x = u[r, 0, n, m] + dt_c0 * fx + amp[n] * z0
-            y = u[r, 1, n, m] + dt_c0 * fy + amp[n] * z1
-        else:
-            zero = dt_c0 - dt_c0
-            x = u[r, 0, n, m] + dt_c0 * fx + zero
-            y = u[r, 1, n, m] + dt_c0 * fy + zero
-        out[r, 0, n, m] = x
-        out[r, 1, n, m] = y
-        if not (abs(x) < limit) or not (abs(y) < limit):
-            status[r] = step
+        wx, wy = _increment(keys[r], amp[n], step, n, m, N, n_noise, dt_c0 - dt_c0)
+        x = u[r, 0, n, m] + dt_c0 * fx + wx
+        y = u[r, 1, n, m] + dt_c0 * fy + wy
+        _store_checked(out, r, n, m, x, y, limit, status, step)
 
     def heun_predict(u, ustar, kap, rest, drive, amp, n_noise, n_mobile, keys, step, dt_c0, h, tiny, status):
         """The stochastic Heun predictor: ustar = u + dt/c0 F(u) + W."""
-        N = u.shape[3]
-        i = cuda.grid(1)
-        if i >= u.shape[0] * N * N:
-            return
-        r, n, m = _cell_of(i, N)
-        s = status[r]
-        if s >= 0 and s < step:
+        r, n, m = _thread_cell(u)
+        if r < 0 or _stopped(status, r, step):
             return
         if n >= n_mobile:
-            ustar[r, 0, n, m] = u[r, 0, n, m]
-            ustar[r, 1, n, m] = u[r, 1, n, m]
+            _copy_cell(u, ustar, r, n, m)
             return
+        N = u.shape[3]
         fx, fy = cell_force(u, kap, rest, r, n, m, N, drive[n], h, tiny)
-        wx = dt_c0 - dt_c0
-        wy = wx
-        if n < n_noise:
-            z0, z1 = _noise(keys[r], step, n, m, N)
-            wx = amp[n] * z0
-            wy = amp[n] * z1
+        wx, wy = _increment(keys[r], amp[n], step, n, m, N, n_noise, dt_c0 - dt_c0)
         ustar[r, 0, n, m] = u[r, 0, n, m] + dt_c0 * fx + wx
         ustar[r, 1, n, m] = u[r, 1, n, m] + dt_c0 * fy + wy
 
     def heun_correct(u, ustar, out, kap, rest, drive, amp, n_noise, n_mobile, keys, step, half, h, tiny, limit, status):
         """The corrector: out = u + dt/(2 c0) (F(u) + F(u*)) + W, with F(u) and W computed again (same bits)."""
+        r, n, m = _thread_cell(u)
+        if r < 0:
+            return
+        if _stopped(status, r, step) or n >= n_mobile:
+            _copy_cell(u, out, r, n, m)
+            return
         N = u.shape[3]
-        i = cuda.grid(1)
-        if i >= u.shape[0] * N * N:
-            return
-        r, n, m = _cell_of(i, N)
-        s = status[r]
-        if (s >= 0 and s < step) or n >= n_mobile:
-            out[r, 0, n, m] = u[r, 0, n, m]
-            out[r, 1, n, m] = u[r, 1, n, m]
-            return
         fx, fy = cell_force(u, kap, rest, r, n, m, N, drive[n], h, tiny)
         gx, gy = cell_force(ustar, kap, rest, r, n, m, N, drive[n], h, tiny)
-        wx = half - half
-        wy = wx
-        if n < n_noise:
-            z0, z1 = _noise(keys[r], step, n, m, N)
-            wx = amp[n] * z0
-            wy = amp[n] * z1
+        wx, wy = _increment(keys[r], amp[n], step, n, m, N, n_noise, half - half)
         x = u[r, 0, n, m] + half * (fx + gx) + wx
         y = u[r, 1, n, m] + half * (fy + gy) + wy
-        out[r, 0, n, m] = x
-        out[r, 1, n, m] = y
-        if not (abs(x) < limit) or not (abs(y) < limit):
-            status[r] = step
+        _store_checked(out, r, n, m, x, y, limit, status, step)
 
     def forces(u, kap, rest, h, tiny, out):
         """out = the net spring force on every cell (no drive)."""
-        N = u.shape[3]
-        i = cuda.grid(1)
-        if i >= u.shape[0] * N * N:
+        r, n, m = _thread_cell(u)
+        if r < 0:
             return
-        r, n, m = _cell_of(i, N)
-        fx, fy = cell_force(u, kap, rest, r, n, m, N, h - h, h, tiny)
+        fx, fy = cell_force(u, kap, rest, r, n, m, u.shape[3], h - h, h, tiny)
         out[r, 0, n, m] = fx
         out[r, 1, n, m] = fy
 
