@@ -11,7 +11,7 @@ setup: $(STAMP)
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e ".[test,dask,plot,cf,zarr,cuda,docs]"
+	$(PY) -m pip install -q -e ".[test,dask,plot,movie,cf,zarr,cuda,docs]"
 	touch $(STAMP)
 
 demo: $(STAMP)

@@ -1,4 +1,4 @@
-"""Command line: ``membrane-nb run | sweep | figures | scenes | bench``. argparse only; the work is done elsewhere.
+"""Command line: ``membrane-nb run | sweep | figures | movie | scenes | bench``; argparse only, the work is elsewhere.
 
 Exit statuses (docs/scenes.md): 0 done; 1 an output could not be written
 (nothing partial is left); 2 bad input or an output that is refused before
@@ -94,9 +94,40 @@ def _parser() -> argparse.ArgumentParser:
         help="continue a run recorded with observe.final_state: true to this scene's later run.t_end",
     )
     sub.add_parser("scenes", help="list the built-in scenes")
-    f = sub.add_parser("figures", help="draw the paper's panels that a run dataset supports (PNG)")
-    f.add_argument("result", help="netCDF file written by membrane-nb run")
+    f = sub.add_parser(
+        "figures", help="draw what a run (the paper's panels) or a sweep (statistics against its grid) holds (PNG)"
+    )
+    f.add_argument("result", help="a run's netCDF file, or a sweep's sweep.nc or sweep.zarr")
     f.add_argument("-o", "--output", default="figures", help="folder for the PNG files (default: figures)")
+    f.add_argument(
+        "--select",
+        action="append",
+        default=[],
+        metavar="DIM=VALUE",
+        help="sweeps: fix a dimension at one value, e.g. --select xi=5, --select kappa=1 (its index), "
+        "--select t_traction=50 (default: every grid value, the last observation time; repeatable)",
+    )
+    f.add_argument(
+        "--rows",
+        type=_rows,
+        metavar="N[,N...]",
+        help="sweeps: the rows of the row-velocity figure (default: 0, N/8 and N/4)",
+    )
+    m = sub.add_parser("movie", help="a movie of the sheet over a run's snapshot times (GIF or MP4)")
+    m.add_argument("result", help="a run's netCDF file with observe.snapshot at two or more times")
+    m.add_argument("-o", "--output", required=True, help="NAME.gif (Pillow) or NAME.mp4 (ffmpeg)")
+    m.add_argument(
+        "--color",
+        default="speed",
+        help="cell colour: speed, phi (-V_X/|V|), vx, vy, traction_x, traction_y (default: speed)",
+    )
+    m.add_argument("--realization", type=int, default=0, help="which realization (default: 0)")
+    m.add_argument("--max-frames", type=int, default=200, help="at most this many frames, evenly spaced (default: 200)")
+    m.add_argument("--width", type=int, default=720, help="frame width in pixels, 240-1920 (default: 720)")
+    m.add_argument("--fps", type=float, default=10.0, help="frames per second (default: 10)")
+    m.add_argument("--no-arrows", action="store_true", help="no velocity arrows")
+    m.add_argument("--no-progress", action="store_true", help="no progress bar")
+    m.add_argument("--force", action="store_true", help="overwrite an existing output file")
     b = sub.add_parser("bench", help="kernel throughput, and each path against LDM Euler (about a minute)")
     b.add_argument("--json", help="also write the results to this JSON file")
     w = sub.add_parser("sweep", help="run a parameter sweep into one labelled dataset (resumable)")
@@ -124,6 +155,17 @@ def _parser() -> argparse.ArgumentParser:
         "a rerun continues from them",
     )
     return p
+
+
+def _rows(text: str) -> list[int]:
+    """``--rows 0,5,10``: whole numbers >= 0."""
+    try:
+        rows = [int(x) for x in text.split(",")]
+    except ValueError:
+        rows = [-1]
+    if not rows or min(rows) < 0:
+        raise argparse.ArgumentTypeError(f"must be row numbers >= 0 separated by commas, got {text!r}")
+    return rows
 
 
 def _seconds(text: str) -> float | str:
@@ -260,8 +302,30 @@ def _bench(args) -> int:
 def _figures(args) -> int:
     from .figures import draw
 
-    for p in draw(args.result, args.output):
+    notes: list[str] = []
+    for p in draw(args.result, args.output, select=args.select, rows=args.rows, notes=notes):
         print(f"wrote {p}")
+    for note in notes:
+        print(f"not drawn: {note}")
+    return 0
+
+
+def _movie(args) -> int:
+    from .figures.movie import movie
+
+    path, frames = movie(
+        args.result,
+        args.output,
+        quantity=args.color,
+        realization=args.realization,
+        max_frames=args.max_frames,
+        width=args.width,
+        fps=args.fps,
+        arrows=not args.no_arrows,
+        progress=not args.no_progress,
+        force=args.force,
+    )
+    print(f"wrote {path} ({frames} frames)")
     return 0
 
 
@@ -275,8 +339,13 @@ def _scenes() -> int:
     return 0
 
 
+def _one_line(text: str) -> str:
+    """``text`` with every non-printable character (a newline, U+0085, U+2028 in a key name) escaped."""
+    return "".join(c if c.isprintable() else ascii(c)[1:-1] for c in text)
+
+
 def _error(message: str) -> None:
-    print(f"membrane-nb: error: {message}", file=sys.stderr)
+    print(f"membrane-nb: error: {_one_line(message)}", file=sys.stderr)
 
 
 def _kept(exc: BaseException) -> str:
@@ -294,7 +363,7 @@ def _kept(exc: BaseException) -> str:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``membrane-nb`` and ``python -m membrane_nb``; returns the exit status."""
     args = _parser().parse_args(argv)
-    commands = {"run": _run, "sweep": _sweep, "bench": _bench, "figures": _figures}
+    commands = {"run": _run, "sweep": _sweep, "bench": _bench, "figures": _figures, "movie": _movie}
     try:
         with _signals_as_interrupts(restore=argv is not None):
             from .engine import DivergenceError

@@ -119,7 +119,7 @@ def partial_prefix(path: Path) -> str:
 
 
 @contextlib.contextmanager
-def atomic_write(path: str | Path) -> Iterator[Path]:
+def atomic_write(path: str | Path, keep_suffix: bool = False) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; rename it to ``path`` when the block succeeds.
 
     The temporary file is ``.NAME.XXXXXXXX.part`` in the target's folder (same
@@ -137,10 +137,14 @@ def atomic_write(path: str | Path) -> Iterator[Path]:
     ----------
     path : str or Path
         The file to create or replace.
+    keep_suffix : bool
+        End the temporary name in ``.part`` plus the target's suffix (``.part.gif``), for
+        writers that choose the format by the file name.
     """
     path = Path(path)
     folder = path.parent
-    fd, name = tempfile.mkstemp(prefix=partial_prefix(path), suffix=".part", dir=folder)
+    suffix = ".part" + (path.suffix if keep_suffix else "")
+    fd, name = tempfile.mkstemp(prefix=partial_prefix(path), suffix=suffix, dir=folder)
     os.close(fd)
     tmp = Path(name)
     renamed = False

@@ -7,8 +7,8 @@ from collections.abc import Callable, Iterator
 
 
 @contextlib.contextmanager
-def bar(desc: str, enabled: bool = True) -> Iterator[Callable[[int, int], None] | None]:
-    """A tqdm bar over steps as a ``progress(step, end)`` callback (None when not ``enabled``).
+def bar(desc: str, enabled: bool = True, unit: str = "step") -> Iterator[Callable[[int, int], None] | None]:
+    """A tqdm bar over steps (or other ``unit``) as a ``progress(step, end)`` callback (None when not ``enabled``).
 
     The bar is closed when the block ends, also on an error or Ctrl-C, so that its line is
     cleared before a message is printed.
@@ -22,7 +22,7 @@ def bar(desc: str, enabled: bool = True) -> Iterator[Callable[[int, int], None] 
 
     def update(step: int, end: int) -> None:
         if "bar" not in state:
-            state["bar"] = tqdm(total=end, initial=step, unit="step", desc=desc, leave=False)
+            state["bar"] = tqdm(total=end, initial=step, unit=unit, desc=desc, leave=False)
         b = state["bar"]
         b.update(step - b.n)
 

@@ -1,11 +1,52 @@
-"""Summary statistics of run datasets, for notebooks and the command line."""
+"""Summary statistics of run and sweep datasets, for notebooks, the command line and the figures.
+
+Error bars over realizations are jackknife standard errors: the statistic is computed again with
+each realization left out, and SE = sqrt((R - 1) / R * sum_i (theta_i - mean theta)^2). For a mean
+this is the usual standard error of the realization means; for a standard deviation, a kurtosis or
+a fitted exponent it is the spread the realizations themselves give, with no model of the noise.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 import xarray as xr
+import yaml
 
 from .units import convert
+
+R_DIM = "realization"
+
+
+def jackknife_error(full: xr.DataArray, left_out: xr.DataArray, dim: str = "jackknife") -> xr.DataArray:
+    """Jackknife standard error from the leave-one-out estimates ``left_out`` (along ``dim``).
+
+    Parameters
+    ----------
+    full : xarray.DataArray
+        The statistic of the whole sample (only its attributes and coordinates are used).
+    left_out : xarray.DataArray
+        The statistic with each of the R realizations left out in turn, along ``dim``.
+
+    Returns
+    -------
+    xarray.DataArray
+        sqrt((R - 1) / R * sum (theta_i - mean theta)^2); NaN when R < 2.
+
+    Examples
+    --------
+    For a mean, the jackknife error is the standard error of the mean (here 1/sqrt(3)):
+
+    >>> import xarray as xr
+    >>> x = xr.DataArray([1.0, 2.0, 3.0], dims="jackknife")
+    >>> loo = (x.sum() - x) / 2  # the mean with each value left out
+    >>> round(float(jackknife_error(x.mean(), loo)), 6)
+    0.57735
+    """
+    n = left_out.sizes[dim]
+    if n < 2:
+        return xr.full_like(full, np.nan, dtype=np.float64)
+    dev = left_out - left_out.mean(dim)
+    return np.sqrt((n - 1) / n * (dev**2).sum(dim))
 
 
 def mean_sem(da: xr.DataArray, dim: str = "realization") -> xr.Dataset:
@@ -66,7 +107,9 @@ def power_law_fit(t: np.ndarray, y: np.ndarray) -> dict[str, float]:
     return out
 
 
-def traction_moments(ds: xr.Dataset, over: tuple[str, ...] = ("realization", "column")) -> xr.Dataset:
+def traction_moments(
+    ds: xr.Dataset, over: tuple[str, ...] = ("realization", "column"), errors: bool = False
+) -> xr.Dataset:
     """Mean, standard deviation and excess kurtosis of the traction per layer and component.
 
     Parameters
@@ -76,6 +119,10 @@ def traction_moments(ds: xr.Dataset, over: tuple[str, ...] = ("realization", "co
         component).
     over : tuple of str
         The dims pooled into each sample.
+    errors : bool
+        Also return ``mean_error``, ``std_error`` and ``excess_kurtosis_error``: jackknife
+        standard errors over realizations (``realization`` must be in ``over``; see the module
+        docstring).
 
     Returns
     -------
@@ -97,23 +144,50 @@ def traction_moments(ds: xr.Dataset, over: tuple[str, ...] = ("realization", "co
     m2 = (d**2).mean(over)
     m4 = (d**4).mean(over)
     units = {k: t.attrs[k] for k in ("units", "model_units") if k in t.attrs} or {"units": "f0"}
+    attrs = {
+        "mean": dict(units, long_name="mean traction"),
+        "std": dict(units, long_name="traction std"),
+        "excess_kurtosis": {"units": "1", "long_name": "excess kurtosis"},
+    }
     out = xr.Dataset(
         {
-            "mean": mean.assign_attrs(**units, long_name="mean traction"),
-            "std": np.sqrt(m2).assign_attrs(**units, long_name="traction std"),
-            "excess_kurtosis": (m4 / m2**2 - 3.0).assign_attrs(units="1", long_name="excess kurtosis"),
+            # drop_attrs: arithmetic keeps the traction's attributes, its units included
+            "mean": mean.drop_attrs().assign_attrs(attrs["mean"]),
+            "std": np.sqrt(m2).drop_attrs().assign_attrs(attrs["std"]),
+            "excess_kurtosis": (m4 / m2**2 - 3.0).drop_attrs().assign_attrs(attrs["excess_kurtosis"]),
         }
     )
+    if errors:
+        if R_DIM not in over:
+            raise ValueError(f"traction_moments(errors=True) needs {R_DIM!r} in over, got {over}")
+        rest = tuple(x for x in over if x != R_DIM)
+        # power sums of the deviations from the pooled mean, per realization; leaving realization i
+        # out subtracts its sums (deviations from the pooled mean keep the sums free of cancellation)
+        sums = [(d**k).sum(rest) for k in range(1, 5)]
+        count = np.prod([t.sizes[x] for x in rest]) if rest else 1
+        n_out = (t.sizes[R_DIM] - 1) * count
+        e1, e2, e3, e4 = ((s.sum(R_DIM) - s) / n_out for s in sums)
+        c2 = e2 - e1**2
+        c4 = e4 - 4 * e1 * e3 + 6 * e1**2 * e2 - 3 * e1**4
+        loo = {"mean": mean + e1, "std": np.sqrt(c2), "excess_kurtosis": c4 / c2**2 - 3.0}
+        for name, theta in loo.items():
+            err = jackknife_error(out[name], theta.rename({R_DIM: "jackknife"})).drop_attrs()
+            out[f"{name}_error"] = err.assign_attrs(
+                attrs[name], long_name=f"jackknife standard error of the {attrs[name]['long_name']}"
+            )
     return out
 
 
-def fit_order_parameter(ds: xr.Dataset) -> xr.Dataset:
+def fit_order_parameter(ds: xr.Dataset, errors: bool = False) -> xr.Dataset:
     """Power-law fit of the realization-mean Phi(t) at every sweep point.
 
     Parameters
     ----------
     ds : xarray.Dataset
         A run or sweep dataset with ``order_parameter``.
+    errors : bool
+        Also return ``exponent_error``, ``prefactor_error`` and ``sqrt_slope_error``: jackknife
+        standard errors over realizations (each fit repeated on the mean of the other R - 1).
 
     Returns
     -------
@@ -130,22 +204,176 @@ def fit_order_parameter(ds: xr.Dataset) -> xr.Dataset:
     >>> sorted(fit.data_vars), fit.exponent.attrs["long_name"]
     (['exponent', 'prefactor', 'sqrt_slope'], 'b in Phi = A t^b')
     """
-    Phi = ds["order_parameter"].mean("realization")
     tdim = "t_order_parameter"
+    Phi = ds["order_parameter"]
     t = Phi[tdim].values
+    names = ("exponent", "prefactor", "sqrt_slope")
+    attrs = {
+        "exponent": {"units": "1", "long_name": "b in Phi = A t^b"},
+        "prefactor": {"units": "t0^-b", "long_name": "A in Phi = A t^b"},
+        "sqrt_slope": {"units": "t0^-1/2", "long_name": "s in Phi = s t^(1/2)"},
+    }
 
     def one(y):
         f = power_law_fit(t, y)
-        return np.array([f["exponent"], f["prefactor"], f["sqrt_slope"]])
+        return np.array([f[n] for n in names])
 
-    res = xr.apply_ufunc(one, Phi, input_core_dims=[[tdim]], output_core_dims=[["fit"]], vectorize=True)
-    return xr.Dataset(
-        {
-            "exponent": res.isel(fit=0).assign_attrs(units="1", long_name="b in Phi = A t^b"),
-            "prefactor": res.isel(fit=1).assign_attrs(units="t0^-b", long_name="A in Phi = A t^b"),
-            "sqrt_slope": res.isel(fit=2).assign_attrs(units="t0^-1/2", long_name="s in Phi = s t^(1/2)"),
-        }
-    )
+    def fits(mean):
+        return xr.apply_ufunc(one, mean, input_core_dims=[[tdim]], output_core_dims=[["fit"]], vectorize=True)
+
+    res = fits(Phi.mean(R_DIM))
+    out = xr.Dataset({n: res.isel(fit=i, drop=True).assign_attrs(attrs[n]) for i, n in enumerate(names)})
+    if errors:
+        R = Phi.sizes[R_DIM]
+        loo = fits(((Phi.sum(R_DIM) - Phi) / (R - 1)).rename({R_DIM: "jackknife"})) if R > 1 else None
+        for i, n in enumerate(names):
+            err = jackknife_error(out[n], loo.isel(fit=i, drop=True)) if loo is not None else out[n] * np.nan
+            out[f"{n}_error"] = err.assign_attrs(attrs[n], long_name=f"jackknife standard error of {n}")
+    return out
+
+
+def cvv_zero_crossing(ds: xr.Dataset) -> xr.DataArray:
+    """First lag at which the velocity correlation C_vv falls to zero, per direction and time.
+
+    The crossing is interpolated linearly between the last lag with C > 0 and the first with
+    C <= 0. ``velocity_correlation`` is already averaged over realizations (docs/model.md), so
+    there is no error bar.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        With ``velocity_correlation`` (any sweep dims, t_velocity_correlation, direction, lag).
+
+    Returns
+    -------
+    xarray.DataArray
+        The crossing lag [cells along Y, bonds along a diagonal] over the dims other than
+        ``lag``; NaN where C stays positive up to the largest lag.
+
+    Examples
+    --------
+    C = 1, 0.5, -0.5 crosses zero half way between lags 1 and 2:
+
+    >>> import xarray as xr
+    >>> c = xr.DataArray([1.0, 0.5, -0.5], dims="lag", coords={"lag": [0, 1, 2]})
+    >>> float(cvv_zero_crossing(xr.Dataset({"velocity_correlation": c})))
+    1.5
+    """
+    c = ds["velocity_correlation"]
+    lag = c["lag"].values.astype(np.float64)
+
+    def one(y):
+        below = np.flatnonzero(y <= 0)
+        if below.size == 0 or below[0] == 0:
+            return np.nan if below.size == 0 else lag[0]
+        k = below[0]
+        return lag[k - 1] + (lag[k] - lag[k - 1]) * y[k - 1] / (y[k - 1] - y[k])
+
+    out = xr.apply_ufunc(one, c, input_core_dims=[["lag"]], vectorize=True, output_dtypes=[np.float64])
+    return out.assign_attrs(units="1", long_name="first zero crossing of C_vv (lag)")
+
+
+def proportional_fit(x: np.ndarray, y: np.ndarray, err: np.ndarray | None = None) -> tuple[float, float]:
+    """Least-squares slope c of y = c x through the origin, and its standard error.
+
+    Parameters
+    ----------
+    x, y : (K,) array
+        Abscissae and values; non-finite points are left out.
+    err : (K,) array, optional
+        Standard errors of ``y``: a weighted fit (weights 1/err^2) whose error is
+        1/sqrt(sum x^2/err^2). Without them the error comes from the residuals.
+
+    Returns
+    -------
+    (float, float)
+        c and its standard error (NaN with fewer than two points).
+
+    Examples
+    --------
+    >>> proportional_fit([1.0, 2.0, 4.0], [3.0, 6.0, 12.0])
+    (3.0, 0.0)
+    """
+    x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+    ok = np.isfinite(x) & np.isfinite(y)
+    if err is not None:
+        err = np.asarray(err, dtype=np.float64)
+        ok &= np.isfinite(err) & (err > 0)
+    if ok.sum() < 2:
+        return np.nan, np.nan
+    x, y = x[ok], y[ok]
+    if err is not None:
+        w = 1.0 / err[ok] ** 2
+        c = float((w * x * y).sum() / (w * x * x).sum())
+        return c, float(1.0 / np.sqrt((w * x * x).sum()))
+    c = float((x * y).sum() / (x * x).sum())
+    resid = y - c * x
+    return c, float(np.sqrt((resid**2).sum() / (x.size - 1) / (x * x).sum()))
+
+
+CELL_QUANTITIES = {
+    "speed": ("a0/t0", "cell speed |V|"),
+    "phi": ("1", "cell order -V_X / |V|"),
+    "vx": ("a0/t0", "cell velocity V_X"),
+    "vy": ("a0/t0", "cell velocity V_Y"),
+    "traction_x": ("f0", "cell traction T_X = F_ave,X - c0 V_X"),
+    "traction_y": ("f0", "cell traction T_Y = -c0 V_Y"),
+}
+
+
+def cell_quantity(ds: xr.Dataset, name: str) -> xr.DataArray:
+    """One value per cell from a snapshot's velocities (``observe.snapshot``).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A run dataset with ``velocity`` (realization, t_snapshot, cell, component).
+    name : str
+        One of :data:`CELL_QUANTITIES`: ``speed`` |V|, ``phi`` = -V_X / |V| (0 for a cell at
+        rest, the cell's share of the order parameter), ``vx``, ``vy``, or ``traction_x``,
+        ``traction_y``: T = F_ave - c0 V, the traction by force balance (exact for the drift
+        velocity, the default ``velocity: drift``; refused for PIV velocities, which include noise).
+
+    Returns
+    -------
+    xarray.DataArray
+        (realization, t_snapshot, cell), with ``units``, ``model_units`` and ``long_name``.
+
+    Examples
+    --------
+    >>> import numpy as np, xarray as xr
+    >>> v = xr.DataArray(np.array([[[[-3.0, 4.0]]]]), dims=("realization", "t_snapshot", "cell", "component"))
+    >>> ds = xr.Dataset({"velocity": v.assign_coords(component=["x", "y"])})
+    >>> float(cell_quantity(ds, "speed")), float(cell_quantity(ds, "phi"))
+    (5.0, 0.6)
+    """
+    if name not in CELL_QUANTITIES:
+        raise ValueError(f"cell quantity must be one of {', '.join(CELL_QUANTITIES)}, got {name!r}")
+    v = ds["velocity"]
+    vx, vy = v.sel(component="x", drop=True), v.sel(component="y", drop=True)
+    speed = np.hypot(vx, vy)
+    if name == "speed":
+        out = speed
+    elif name == "phi":
+        out = xr.where(speed > 0, -vx / speed.where(speed > 0, 1.0), 0.0)
+    elif name in ("vx", "vy"):
+        out = vx if name == "vx" else vy
+    else:
+        if not str(ds.attrs.get("velocity_definition", "drift")).startswith("drift"):
+            raise ValueError(
+                f"cell quantity {name} needs the drift velocity (observe.velocity: drift); this run has "
+                f"{ds.attrs['velocity_definition'].split(':')[0]} velocities, which include the noise"
+            )
+        from .scene import load_scene
+
+        m = load_scene(yaml.safe_load(ds.attrs["scene_yaml"])).model
+        row = np.arange(ds.sizes["cell"]) // m.N
+        drive = np.exp(-row / m.xi) if m.drive == "pm" else (row == 0).astype(np.float64)
+        force_x = xr.DataArray(-m.F0 * drive, dims="cell")
+        out = force_x - m.c0 * vx if name == "traction_x" else -m.c0 * vy
+    units, long_name = CELL_QUANTITIES[name]
+    attrs = {"units": "1"} if units == "1" else {"units": "1", "model_units": units}  # as the observables
+    return out.transpose(R_DIM, ..., "cell").drop_attrs().assign_attrs(**attrs, long_name=long_name)
 
 
 def summary_lines(ds: xr.Dataset) -> list[str]:

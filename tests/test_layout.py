@@ -29,10 +29,10 @@ ALLOWED = {
     "io": {"engine", "files", "observables", "params", "threads"},
     "scene": {"params", "autodt", "observables"},
     "autodt": {"dynamics", "params", "state"},
-    "stats": {"units"},
+    "stats": {"scene", "units"},
     "units": set(),
     "theory": set(),
-    "figures": {"files", "io", "params", "scene", "theory"},
+    "figures": {"figures", "files", "io", "params", "progress", "scene", "stats", "sweep", "theory"},
     "restart": {"checkpoint", "dynamics", "engine", "files", "io", "observables", "params", "scene"},
     "api": {"io", "scene", "params", "progress", "restart"},
     "sweep": {"engine", "files", "io", "memory", "observables", "params", "restart", "scene", "stats", "sweep"},
@@ -62,7 +62,7 @@ def _project_imports(path: Path) -> set[str]:
         if isinstance(node, ast.ImportFrom):
             if node.level == 0 and node.module and node.module.startswith("membrane_nb"):
                 parts = node.module.split(".")[1:]
-            elif node.level == 1 and path.parent.name in ("kernels", "sweep", "cuda"):
+            elif node.level == 1 and path.parent.name in ("kernels", "sweep", "cuda", "figures"):
                 parts = [path.parent.name]
             elif node.level >= 1:
                 parts = (node.module or "").split(".") if node.module else [a.name for a in node.names]
@@ -81,11 +81,11 @@ def test_imports_point_down_only():
     for py in PKG.rglob("*.py"):
         if py.name in ("__init__.py", "__main__.py") and py.parent == PKG:
             continue
-        name = py.parent.name if py.parent.name in ("kernels", "sweep", "cuda") else py.stem
+        name = py.parent.name if py.parent.name in ("kernels", "sweep", "cuda", "figures") else py.stem
         if py.parent.name == "scenes":
             continue
         used = _project_imports(py) - {"__version__"}
-        if name not in ("kernels", "sweep", "cuda"):
+        if name not in ("kernels", "sweep", "cuda", "figures"):
             used -= {name}
         assert used <= ALLOWED[name], f"{py.relative_to(PKG)} imports {sorted(used - ALLOWED[name])}"
 

@@ -262,7 +262,7 @@ def test_figures_on_what_it_cannot_draw_says_what_it_needs(tmp_path, capsys, kin
     expected = {
         "text": "cannot be read as netCDF",
         "foreign": "was not written by membrane-nb run",
-        "sweep": "is a sweep dataset",
+        "sweep": "the Phi(t) fit needs order_parameter at two or more times t > 0",
         "nothing": "holds nothing a panel can draw: Fig. 2a needs row_velocity (observe.row_velocity)",
         "missing": "no such file",
         "folder": "is a folder",

@@ -1,7 +1,6 @@
-"""``membrane-nb figures``: draw what a run dataset holds, as the paper's panels (PNG).
+"""The paper's panels from one run dataset (``membrane-nb figures RUN.nc``).
 
-matplotlib is an optional dependency (``pip install membrane_nb[plot]``). Each panel is drawn
-only when its variables are in the dataset:
+Each panel is drawn only when its variables are in the dataset:
 
 - 2a ``row_velocity``: -<V_X> against row, with Eq. 4 (LDM) or Eq. 3 (PM) and the exact discrete chain;
 - 2b ``row_order_parameter``: the phi_n kymograph over row and time;
@@ -13,28 +12,14 @@ only when its variables are in the dataset:
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import xarray as xr
 import yaml
 
-from .files import atomic_write, check_output_folder
-from .io import open_run
-from .params import SceneError
-from .scene import load_scene
-from .theory import chain_velocity, continuum_velocity
-
-
-def _plt():
-    try:
-        import matplotlib
-    except ImportError:  # pragma: no cover - exercised only without the extra
-        raise SceneError("membrane-nb figures needs matplotlib: pip install 'membrane_nb[plot]'") from None
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+from ..params import SceneError
+from ..scene import load_scene
+from ..theory import chain_velocity, continuum_velocity
+from .common import plt_
 
 
 def _scene(ds):
@@ -174,52 +159,12 @@ PANELS = {
 }
 
 
-def _open(path: Path) -> xr.Dataset:
-    """Open a run dataset for drawing; anything else is a one-line :class:`SceneError`."""
-    if path.is_dir():
-        raise SceneError(f"{path}: is a folder; give a run's netCDF file (membrane-nb run -o FILE.nc)")
-    if not path.is_file():
-        raise SceneError(f"{path}: no such file")
-    try:
-        ds = open_run(path)
-    except (OSError, ValueError, RuntimeError) as exc:
-        raise SceneError(f"{path}: cannot be read as netCDF ({str(exc).splitlines()[0][:80]})") from None
-    if "sweep_name" in ds.attrs:
-        raise SceneError(
-            f"{path}: is a sweep dataset; membrane-nb figures draws one run (each point-<key>.nc in the sweep's "
-            "folder is one; point_key in sweep.nc names them)"
-        )
-    if "scene_yaml" not in ds.attrs:
-        raise SceneError(f"{path}: was not written by membrane-nb run (no scene_yaml attribute); nothing to draw")
+def figures(ds: xr.Dataset) -> dict:
+    """Every panel the run dataset ``ds`` supports, as ``{name: matplotlib Figure}``."""
     if not any(var in ds for var, _ in PANELS.values()):
         needs = "; ".join(f"Fig. {k} needs {var} ({key})" for k, (var, key) in PANELS.items())
-        raise SceneError(f"{path}: holds nothing a panel can draw: {needs}")
-    return ds
-
-
-def _save(fig, path: Path, plt) -> None:
-    fig.tight_layout()
-    with atomic_write(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
-
-
-def draw(path: str | Path, out_dir: str | Path) -> list[Path]:
-    """Draw every panel the run dataset at ``path`` supports into ``out_dir``; returns the PNG paths.
-
-    Raises
-    ------
-    SceneError
-        ``path`` is not a run dataset of this package, or holds nothing to draw
-        (the message says which observable each panel needs). Nothing is
-        created then, not even ``out_dir``.
-    FileExistsError
-        ``out_dir`` is ``path`` itself or an existing file.
-    """
-    check_output_folder(out_dir, inputs=[path], what="-o")  # before Path(): Path("") would be "."
-    path, out_dir = Path(path), Path(out_dir)
-    ds = _open(path)
-    plt = _plt()
+        raise SceneError(f"holds nothing a panel can draw: {needs}")
+    plt = plt_()
     figs = {}
     if "row_velocity" in ds:
         figs.update(fig2a(ds, plt))
@@ -229,19 +174,4 @@ def draw(path: str | Path, out_dir: str | Path) -> list[Path]:
         figs.update(fig34(ds, plt))
     if "velocity_correlation" in ds:
         figs.update(fig5(ds, plt))
-    created = not out_dir.exists()
-    out_dir.mkdir(parents=True, exist_ok=True)
-    stem = path.stem
-    written = []
-    try:
-        for name, fig in figs.items():
-            p = out_dir / f"{stem}_{name}.png"
-            _save(fig, p, plt)
-            written.append(p)
-    except BaseException:
-        for fig in figs.values():
-            plt.close(fig)
-        if created and not any(out_dir.iterdir()):
-            out_dir.rmdir()
-        raise
-    return written
+    return figs

@@ -1,0 +1,142 @@
+"""Pictures of what a dataset holds: ``membrane-nb figures`` (PNG) and ``membrane-nb movie`` (GIF, MP4).
+
+matplotlib is an optional dependency (``pip install membrane_nb[plot]``).
+
+- :mod:`.runs`: the paper's panels of one run (``RUN.nc``);
+- :mod:`.sweeps`: statistics against the grid of a sweep (``sweep.nc``, ``sweep.zarr``, and the
+  finite-size figure of a sweep over ``N``);
+- :mod:`.movie`: the sheet over a run's snapshot times;
+- :mod:`.common`: labels from units and long names, ``--select``, writing PNGs.
+
+The values drawn come from :mod:`membrane_nb.stats`, the functions a notebook uses.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import xarray as xr
+
+from ..files import check_output_folder
+from ..params import SceneError
+from .common import parse_selection, plt_, save_all
+
+
+def _is_zarr(path: Path) -> bool:
+    return path.suffix == ".zarr" or (path / "zarr.json").is_file() or (path / ".zgroup").is_file()
+
+
+def open_input(path: Path) -> tuple[str, xr.Dataset | xr.DataTree]:
+    """Open what ``membrane-nb figures`` is given: ``("run" | "sweep" | "tree", dataset)``.
+
+    Anything else is a one-line :class:`SceneError` that says what would do.
+    """
+    from ..io import open_run
+
+    if path.is_dir() and not _is_zarr(path):
+        inside = [n for n in ("sweep.nc", "sweep.zarr") if (path / n).exists()]
+        hint = f"; give {path / inside[0]}" if inside else "; give a run's netCDF file or a sweep's sweep.nc"
+        raise SceneError(f"{path}: is a folder{hint}")
+    if not path.exists():
+        raise SceneError(f"{path}: no such file")
+    try:
+        if _is_zarr(path):
+            from ..sweep import open_sweep
+
+            ds = open_sweep(path)
+        else:
+            ds = open_run(path)
+    except (OSError, ValueError, RuntimeError, KeyError) as exc:
+        what = "Zarr" if _is_zarr(path) else "netCDF"
+        raise SceneError(f"{path}: cannot be read as {what} ({str(exc).splitlines()[0][:80]})") from None
+    attrs = ds.attrs
+    if "sweep_groups" in attrs:
+        ds.close()
+        return "tree", xr.open_datatree(path, engine="zarr" if _is_zarr(path) else "netcdf4")
+    if "sweep_name" in attrs:
+        return "sweep", ds
+    if "scene_yaml" not in attrs:
+        raise SceneError(
+            f"{path}: was not written by membrane-nb run or sweep (no scene_yaml attribute); nothing to draw"
+        )
+    return "run", ds
+
+
+def draw(
+    path: str | Path,
+    out_dir: str | Path,
+    select: list[str] | None = None,
+    rows: list[int] | None = None,
+    notes: list[str] | None = None,
+) -> list[Path]:
+    """Draw every figure the dataset at ``path`` supports into ``out_dir``; returns the PNG paths.
+
+    Parameters
+    ----------
+    path : str or Path
+        A run's netCDF file (the paper's panels), a sweep's ``sweep.nc`` or ``sweep.zarr``
+        (statistics against the grid), or the tree ``sweep.nc`` of a sweep over ``N`` (the
+        finite-size figure, and the root's statistics against N).
+    out_dir : str or Path
+        Folder for the PNG files, created when there is something to write.
+    select : list of str, optional
+        ``DIM=VALUE`` items that fix sweep dimensions (``xi=5``, ``kappa=1``, ``t_traction=50``).
+    rows : list of int, optional
+        The rows of the row-velocity figure of a sweep (default: 0, N/8 and N/4).
+    notes : list, optional
+        Gets a line for each figure that the data cannot give (a Phi(t) fit with one time).
+
+    Raises
+    ------
+    SceneError
+        ``path`` is not a dataset of this package, holds nothing to draw (the message says which
+        observable each figure needs), or ``select`` / ``rows`` name what is not there. Nothing
+        is created then, not even ``out_dir``.
+    FileExistsError
+        ``out_dir`` is ``path`` itself or an existing file.
+    """
+    check_output_folder(out_dir, inputs=[path], what="-o")  # before Path(): Path("") would be "."
+    path, out_dir = Path(path), Path(out_dir)
+    selection = parse_selection(select)
+    kind, data = open_input(path)
+    if kind == "run" and (selection or rows):
+        raise SceneError(f"{path}: --select and --rows apply to sweeps; this is one run")
+    try:
+        if kind == "run":
+            from .runs import figures
+
+            figs, stem = _described(figures, data, path), path.stem
+        elif kind == "sweep":
+            from .sweeps import figures
+
+            figs, stem = _described(figures, data, path, selection, rows, notes), data.attrs["sweep_name"]
+        else:
+            from .sweeps import NEEDS, figures, finite_size, needs_message
+
+            root = data.to_dataset()
+            plt = plt_()
+            figs = _described(finite_size, root, path, plt, selection)
+            try:
+                if any(var in root for var, _ in NEEDS.values()):
+                    figs.update(_described(figures, root, path, selection, rows, notes))
+            except BaseException:
+                for fig in figs.values():
+                    plt.close(fig)
+                raise
+            if not figs:
+                raise SceneError(
+                    f"{path}: the root of this tree over N holds nothing to draw: the finite-size figure needs "
+                    f"order_parameter (observe.order_parameter); {needs_message()}"
+                )
+            stem = root.attrs["sweep_name"]
+    finally:
+        data.close()
+    return save_all(figs, out_dir, stem, plt_())
+
+
+def _described(fn, data, path: Path, *args):
+    """``fn(data, *args)``, with the input's name in front of a :class:`SceneError`."""
+    try:
+        return fn(data, *args)
+    except SceneError as exc:
+        raise SceneError(f"{path}: {exc}") from None
