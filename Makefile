@@ -4,7 +4,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: setup demo test test-all golden mutants lint format bench clean reproduce docs docs-figures
+.PHONY: setup demo test test-all golden mutants lint format bench clean reproduce docs docs-figures sweep-figures
 
 setup: $(STAMP)
 
@@ -49,6 +49,20 @@ bench: $(STAMP)
 docs-figures: reproduce
 	mkdir -p docs/figures
 	cp out/figures/*.png docs/figures/
+
+# the sweep figures that docs/tutorial.md shows: sweeps/tiny.yaml and sweeps/traction-disorder.yaml run into
+# out/sweeps, every figure drawn into out/sweep-figures, the ones the tutorial shows copied into docs/figures/sweeps
+# (about 1.5 minutes on 2 cores)
+SWEEP_FIGURES := tiny_traction_std_x_t50 tiny_Phi_exponent traction-disorder_traction_std_x_t300 \
+	traction-disorder_traction_excess_kurtosis_x_t300 traction-disorder_row_velocity_row0_t300
+sweep-figures: $(STAMP)
+	mkdir -p out/sweeps docs/figures/sweeps
+	$(VENV)/bin/membrane-nb sweep sweeps/tiny.yaml -o out/sweeps/tiny --no-progress
+	$(VENV)/bin/membrane-nb sweep sweeps/traction-disorder.yaml -o out/sweeps/traction-disorder --no-progress
+	rm -rf out/sweep-figures
+	$(VENV)/bin/membrane-nb figures out/sweeps/tiny/sweep.nc -o out/sweep-figures --select xi=5
+	$(VENV)/bin/membrane-nb figures out/sweeps/traction-disorder/sweep.nc -o out/sweep-figures
+	for f in $(SWEEP_FIGURES); do cp out/sweep-figures/$$f.png docs/figures/sweeps/ || exit 1; done
 
 # the documentation site: docs/_build/html/index.html (warnings are errors; tests/test_site.py builds it too)
 docs: $(STAMP)

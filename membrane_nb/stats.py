@@ -329,7 +329,7 @@ def cell_quantity(ds: xr.Dataset, name: str) -> xr.DataArray:
     ds : xarray.Dataset
         A run dataset with ``velocity`` (realization, t_snapshot, cell, component).
     name : str
-        One of :data:`CELL_QUANTITIES`: ``speed`` |V|, ``phi`` = -V_X / |V| (0 for a cell at
+        One of ``CELL_QUANTITIES``: ``speed`` (``|V|``), ``phi`` = ``-V_X / |V|`` (0 for a cell at
         rest, the cell's share of the order parameter), ``vx``, ``vy``, or ``traction_x``,
         ``traction_y``: T = F_ave - c0 V, the traction by force balance (exact for the drift
         velocity, the default ``velocity: drift``; refused for PIV velocities, which include noise).
@@ -344,7 +344,7 @@ def cell_quantity(ds: xr.Dataset, name: str) -> xr.DataArray:
     >>> import numpy as np, xarray as xr
     >>> v = xr.DataArray(np.array([[[[-3.0, 4.0]]]]), dims=("realization", "t_snapshot", "cell", "component"))
     >>> ds = xr.Dataset({"velocity": v.assign_coords(component=["x", "y"])})
-    >>> float(cell_quantity(ds, "speed")), float(cell_quantity(ds, "phi"))
+    >>> cell_quantity(ds, "speed").item(), cell_quantity(ds, "phi").item()
     (5.0, 0.6)
     """
     if name not in CELL_QUANTITIES:

@@ -150,9 +150,12 @@ def movie(
 
     # the view: Y across, X down (row 0, the wound edge, at the top), the same limits in every frame
     y, x = pos[..., 1], pos[..., 0]
+    stride = max(1, math.ceil(N / ARROWS))
+    spacing = stride * math.sqrt(2.0)  # the arrows' sub-lattice spacing along Y, in a0
     pad = 1.0
     ylo, yhi = float(y.min()) - pad, float(y.max()) + pad
-    xlo, xhi = float(x.min()) - pad, float(x.max()) + pad
+    # room above the edge for its arrows (a 95th-percentile arrow spans 0.9 spacings, see below)
+    xlo, xhi = float(x.min()) - pad - (1.2 * spacing if arrows else 0.0), float(x.max()) + pad
     aspect = (xhi - xlo) / (yhi - ylo)
     w_px = width - width % 2
     h_px = int(min(max(w_px * aspect * 0.9 + 90, 240), 1.5 * w_px))
@@ -190,13 +193,11 @@ def movie(
     fig.colorbar(dots, ax=ax, label=label(colour), shrink=0.8)
     quiver = None
     if arrows:
-        stride = max(1, math.ceil(N / ARROWS))
         rows = np.arange(0, N, stride)
         cols = np.arange(0, N, stride)
         sub = (rows[:, None] * N + cols[None, :]).ravel()
         speed = np.hypot(vel[:, sub, 0], vel[:, sub, 1])
         typical = float(np.percentile(speed, 95)) if speed.size else 0.0
-        spacing = stride * math.sqrt(2.0)  # the sub-lattice's spacing along Y, in a0
         scale = typical / (0.9 * spacing) if typical > 0 else 1.0  # a 95th-percentile arrow spans 0.9 spacings
         quiver = ax.quiver(
             y[0, sub], x[0, sub], vel[0, sub, 1], vel[0, sub, 0],
