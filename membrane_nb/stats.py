@@ -45,8 +45,8 @@ def jackknife_error(full: xr.DataArray, left_out: xr.DataArray, dim: str = "jack
     n = left_out.sizes[dim]
     if n < 2:
         return xr.full_like(full, np.nan, dtype=np.float64)
-    dev = left_out - left_out.mean(dim)
-    return np.sqrt((n - 1) / n * (dev**2).sum(dim))
+    dev = left_out - left_out.mean(dim, skipna=False)  # a failed leave-one-out fit makes the error NaN, not 0
+    return np.sqrt((n - 1) / n * (dev**2).sum(dim, skipna=False))
 
 
 def mean_sem(da: xr.DataArray, dim: str = "realization") -> xr.Dataset:
@@ -270,7 +270,9 @@ def cvv_zero_crossing(ds: xr.Dataset) -> xr.DataArray:
         return lag[k - 1] + (lag[k] - lag[k - 1]) * y[k - 1] / (y[k - 1] - y[k])
 
     out = xr.apply_ufunc(one, c, input_core_dims=[["lag"]], vectorize=True, output_dtypes=[np.float64])
-    return out.assign_attrs(units="1", long_name="first zero crossing of C_vv (lag)")
+    return out.assign_attrs(
+        units="1", long_name="first zero crossing of C_vv (lag: cells along Y, bonds along a diagonal)"
+    )
 
 
 def proportional_fit(x: np.ndarray, y: np.ndarray, err: np.ndarray | None = None) -> tuple[float, float]:
@@ -282,7 +284,9 @@ def proportional_fit(x: np.ndarray, y: np.ndarray, err: np.ndarray | None = None
         Abscissae and values; non-finite points are left out.
     err : (K,) array, optional
         Standard errors of ``y``: a weighted fit (weights 1/err^2) whose error is
-        1/sqrt(sum x^2/err^2). Without them the error comes from the residuals.
+        1/sqrt(sum x^2/err^2), scaled up by sqrt(chi^2 / (K - 1)) when the points scatter more
+        than their errors say (errors from a few realizations are themselves uncertain).
+        Without them the error comes from the residuals.
 
     Returns
     -------
@@ -305,7 +309,8 @@ def proportional_fit(x: np.ndarray, y: np.ndarray, err: np.ndarray | None = None
     if err is not None:
         w = 1.0 / err[ok] ** 2
         c = float((w * x * y).sum() / (w * x * x).sum())
-        return c, float(1.0 / np.sqrt((w * x * x).sum()))
+        chi2_dof = float((w * (y - c * x) ** 2).sum()) / (x.size - 1)
+        return c, float(np.sqrt(max(1.0, chi2_dof) / (w * x * x).sum()))
     c = float((x * y).sum() / (x * x).sum())
     resid = y - c * x
     return c, float(np.sqrt((resid**2).sum() / (x.size - 1) / (x * x).sum()))
@@ -350,6 +355,8 @@ def cell_quantity(ds: xr.Dataset, name: str) -> xr.DataArray:
     if name not in CELL_QUANTITIES:
         raise ValueError(f"cell quantity must be one of {', '.join(CELL_QUANTITIES)}, got {name!r}")
     v = ds["velocity"]
+    if "converted_from_model_units" in v.attrs:
+        raise ValueError("cell quantities need velocities in model units (this dataset went through to_physical)")
     vx, vy = v.sel(component="x", drop=True), v.sel(component="y", drop=True)
     speed = np.hypot(vx, vy)
     if name == "speed":

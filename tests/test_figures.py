@@ -1,6 +1,7 @@
 """membrane-nb figures (a run's panels, a sweep's statistics) and membrane-nb movie."""
 
 import matplotlib
+import matplotlib.pyplot
 import numpy as np
 import pytest
 import xarray as xr
@@ -101,6 +102,12 @@ def _errorbars(ax):
 
 def test_one_grid_dim_draws_the_stats_functions_values_with_jackknife_errors(one_dim):
     _, ds = one_dim
+    notes = []
+    assert sorted(sweeps.figures(ds, {}, notes=notes)) == ["Phi_fit", "row_velocity_t4", "traction_t4"]
+    # the tiny sheet moves as one, C_vv (no mean subtracted) stays near 0.7-0.9: nothing crosses zero
+    assert notes == ["the C_vv zero crossing: C_vv stays above zero up to the largest lag (3) everywhere"]
+    # shifted down, C_vv crosses zero: the figure draws where stats puts the crossing
+    ds = ds.assign(velocity_correlation=ds["velocity_correlation"] - 0.8)
     figs = sweeps.figures(ds, {})
     assert sorted(figs) == ["Phi_fit", "cvv_zero_t4", "row_velocity_t4", "traction_t4"]
     # traction: rows x, y; columns mean, std, excess kurtosis; a line per layer, at the last time
@@ -130,12 +137,13 @@ def test_one_grid_dim_draws_the_stats_functions_values_with_jackknife_errors(one
     # C_vv zero crossing: a line per direction, no error bars (the observable is a realization mean)
     z = stats.cvv_zero_crossing(ds).isel(t_velocity_correlation=-1)
     ax = figs["cvv_zero_t4"].axes[0]
+    assert np.isfinite(z.sel(direction="diag_p").values).all()
     for (_x, y, err), d in zip(_errorbars(ax), ds["direction"].values, strict=True):
         np.testing.assert_allclose(y, z.sel(direction=d).values, rtol=1e-12, equal_nan=True)
         assert err is None
     # row velocities at rows 0, N/8, N/4 with standard errors over realizations
     ms = stats.mean_sem(ds["row_velocity"]).isel(t_row_velocity=-1)
-    drawn = _errorbars(figs["row_velocity_t4"].axes[0])
+    drawn = [_errorbars(ax)[0] for ax in figs["row_velocity_t4"].axes]  # a panel per row
     for (_x, y, err), row in zip(drawn, (0, 1, 2), strict=True):
         np.testing.assert_allclose(y, ms["mean"].sel(row=row).values, rtol=1e-12)
         np.testing.assert_allclose(err, ms["sem"].sel(row=row).values, rtol=1e-12)
@@ -194,7 +202,10 @@ def test_select_fixes_dimensions_and_names_what_it_allows(three_dim, tmp_path, c
     for argv, message in [
         (["--select", "sigma=0.3"], "--select sigma=0.3: no such value (allowed: 0.1, 0.2)"),
         (["--select", "kappa=2"], "--select kappa=2: no such value (allowed: 0 ([0.5, 0.5]), 1 ([0.25, 0.75]))"),
-        (["--select", "zeta=1"], "--select zeta: not a dimension of this dataset (allowed: sigma, kappa, epsilon"),
+        (
+            ["--select", "zeta=1"],
+            "--select zeta: not a dimension that can be selected here (allowed: sigma, kappa, epsilon, t_traction",
+        ),
         (["--select", "sigma"], "--select 'sigma': expected DIM=VALUE"),
         (["--select", "sigma=0.1", "--select", "kappa=0", "--select", "epsilon=0"], "a single grid point"),
         (["--rows", "9"], "--rows 9: no such row (rows 0..7)"),
@@ -222,10 +233,10 @@ def test_cli_writes_the_pngs_of_a_sweep(one_dim, tmp_path, capsys):
     assert cli.main(["figures", str(path), "-o", str(out), "--rows", "0,4"]) == 0
     printed = capsys.readouterr().out.splitlines()
     names = sorted(p.name for p in out.iterdir())
-    assert names == ["sweep_Phi_fit.png", "sweep_cvv_zero_t4.png", "sweep_row_velocity_t4.png", "sweep_traction_t4.png"]
+    assert names == ["sweep_Phi_fit.png", "sweep_row_velocity_t4.png", "sweep_traction_t4.png"]
     assert printed == [
-        f"wrote {out / n}"
-        for n in ["sweep_traction_t4.png", "sweep_Phi_fit.png", "sweep_cvv_zero_t4.png", "sweep_row_velocity_t4.png"]
+        *(f"wrote {out / n}" for n in ["sweep_traction_t4.png", "sweep_Phi_fit.png", "sweep_row_velocity_t4.png"]),
+        "not drawn: the C_vv zero crossing: C_vv stays above zero up to the largest lag (3) everywhere",
     ]
     for n in names:
         with Image.open(out / n) as im:
@@ -248,7 +259,7 @@ def test_finite_size_figure_is_the_fit_against_one_over_N(tmp_path):
     root = tree.to_dataset()
     f = stats.fit_order_parameter(root, errors=True)
     figs = sweeps.finite_size(root, matplotlib.pyplot, {})
-    ax_s, ax_b = figs["finite_size"].axes
+    ax_s, ax_a, ax_b = figs["finite_size"].axes
     ((x, y, err),) = _errorbars(ax_s)
     np.testing.assert_allclose(x, [1 / 6, 1 / 8, 1 / 10], rtol=1e-15)
     np.testing.assert_allclose(y, f["sqrt_slope"].values, rtol=1e-12)
@@ -257,6 +268,7 @@ def test_finite_size_figure_is_the_fit_against_one_over_N(tmp_path):
     line = [ln for ln in ax_s.lines if len(ln.get_xdata()) == 50][0]
     np.testing.assert_allclose(line.get_ydata(), c * np.asarray(line.get_xdata()), rtol=1e-12)
     np.testing.assert_allclose(_errorbars(ax_b)[0][1], f["exponent"].values, rtol=1e-12)
+    np.testing.assert_allclose(_errorbars(ax_a)[0][1], f["prefactor"].values, rtol=1e-12)
     assert "s in Phi = s t^(1/2) [t0^-1/2]" in ax_s.get_ylabel().replace("\n", " ")
     assert ax_s.get_xlabel().startswith("1 / N")
     matplotlib.pyplot.close(figs["finite_size"])
@@ -364,3 +376,29 @@ def test_movie_needs_two_snapshot_times_of_one_run(tmp_path, capsys, one_dim):
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and message in err[0], err
         assert not (tmp_path / "m.gif").exists()
+
+
+def test_select_refuses_dims_a_statistic_reduces_and_rows_are_deduplicated(one_dim, tmp_path, capsys):
+    path, ds = one_dim
+    out = tmp_path / "f"
+    for dim in ("t_order_parameter=1", "realization=0", "row=0", "lag=1"):
+        assert cli.main(["figures", str(path), "-o", str(out), "--select", dim]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "not a dimension that can be selected here" in err[0], err
+    figs = sweeps.figures(ds, {"t_traction": "2"}, rows=[0, 0])
+    assert "traction_t2" in figs and "row_velocity_t4" in figs  # each at its own time
+    assert len(figs["row_velocity_t4"].axes) == 1
+    for fig in figs.values():
+        matplotlib.pyplot.close(fig)
+
+
+def test_a_point_file_draws_as_a_run(one_dim, tmp_path):
+    path, _ = one_dim
+    point = sorted(path.parent.glob("point-*.nc"))[0]
+    written = draw(point, tmp_path / "f")
+    assert {p.name.split("_fig")[1].split("_")[0] for p in written} >= {"2a", "34", "5"}
+
+
+def test_jackknife_error_is_nan_when_a_leave_one_out_estimate_is():
+    left_out = xr.DataArray([1.0, np.nan, 2.0], dims="jackknife")
+    assert np.isnan(float(stats.jackknife_error(left_out.mean(), left_out)))

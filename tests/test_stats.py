@@ -125,9 +125,16 @@ def test_cvv_zero_crossing_of_straight_lines():
 def test_proportional_fit_against_curve_fit(rng):
     x = np.linspace(0.01, 0.05, 6)
     err = rng.uniform(0.01, 0.03, size=6)
-    y = 2.0 * x + err * rng.normal(size=6)
+    y = 2.0 * x + 0.3 * err * rng.normal(size=6)  # scatter below the stated errors
+    # errors that describe the scatter: curve_fit's absolute-sigma error
     (c,), cov = optimize.curve_fit(lambda x, c: c * x, x, y, sigma=err, absolute_sigma=True)
     fit = proportional_fit(x, y, err)
+    chi2 = (((y - c * x) / err) ** 2).sum() / 5
+    assert chi2 < 1  # this draw scatters less than its errors: the error is not scaled down
+    assert fit[0] == pytest.approx(c, rel=1e-6) and fit[1] == pytest.approx(np.sqrt(cov[0, 0]), rel=1e-6)
+    # errors 10 times too small: scaled up by sqrt(chi^2 / dof), curve_fit's relative-sigma error
+    (c,), cov = optimize.curve_fit(lambda x, c: c * x, x, y, sigma=err / 10, absolute_sigma=False)
+    fit = proportional_fit(x, y, err / 10)
     assert fit[0] == pytest.approx(c, rel=1e-6) and fit[1] == pytest.approx(np.sqrt(cov[0, 0]), rel=1e-6)
     (c,), cov = optimize.curve_fit(lambda x, c: c * x, x, y)  # unweighted: the error from the residuals
     fit = proportional_fit(x, y)

@@ -59,6 +59,8 @@ def open_input(path: Path) -> tuple[str, xr.Dataset | xr.DataTree]:
         raise SceneError(
             f"{path}: was not written by membrane-nb run or sweep (no scene_yaml attribute); nothing to draw"
         )
+    if "point_key" in ds.data_vars and ds["point_key"].ndim:  # a sweep's point file: its grid dims have length 1
+        ds = ds.squeeze(list(ds["point_key"].dims), drop=False)
     return "run", ds
 
 

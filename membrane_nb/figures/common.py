@@ -93,16 +93,17 @@ def parse_selection(items: list[str] | None) -> dict[str, str]:
     return out
 
 
-def select(ds: xr.Dataset, selection: Mapping[str, str]) -> xr.Dataset:
+def select(ds: xr.Dataset, selection: Mapping[str, str], allowed) -> xr.Dataset:
     """``ds`` at the labels of ``selection`` (one value per dim: the dim is dropped).
 
-    A numeric label matches a coordinate value within a relative 1e-9; a ``kappa`` axis is
-    selected by its index (the values of kappa_min and kappa_max are listed in the error).
+    Only the dims in ``allowed`` that ``ds`` has may be selected. A numeric label matches a
+    coordinate value within a relative 1e-9; a ``kappa`` axis is selected by its index (the
+    values of kappa_min and kappa_max are listed in the error).
     """
+    dims = [d for d in allowed if d in ds.dims and d in ds.coords]
     for dim, text in selection.items():
-        if dim not in ds.dims or dim not in ds.coords:
-            dims = [d for d in ds.dims if d in ds.coords and d not in ("realization", "row", "column", "lag", "cell")]
-            raise SceneError(f"--select {dim}: not a dimension of this dataset (allowed: {', '.join(dims)})")
+        if dim not in dims:
+            raise SceneError(f"--select {dim}: not a dimension that can be selected here (allowed: {', '.join(dims)})")
         values = ds[dim].values
         if values.dtype.kind in "iuf":
             try:

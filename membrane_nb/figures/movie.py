@@ -114,13 +114,13 @@ def movie(
     from . import open_input
 
     path, out = Path(path), Path(out)
-    check_output_file(out, force=force, inputs=[path], what="-o")
+    if out.suffix.lower() in FORMATS:  # a name without the suffix of a movie gets that error first
+        check_output_file(out, force=force, inputs=[path], what="-o", example=f"sheet{out.suffix.lower()}")
     _check(path, out, quantity, max_frames, width, fps)
     kind, ds = open_input(path)
     try:
         if kind != "run":
             raise SceneError(f"{path}: is a sweep; a movie shows one run (a point file DIR/point-<key>.nc is one)")
-        ds = ds.squeeze([d for d in ds.attrs.get("grid_dims", "").split() if d in ds.dims])  # a point file
         if "position" not in ds or "velocity" not in ds:
             raise SceneError(f"{path}: a movie needs position and velocity (observe.snapshot)")
         if ds.sizes["t_snapshot"] < 2:

@@ -39,6 +39,8 @@ NEEDS = {
     "row velocities": ("row_velocity", "observe.row_velocity"),
 }
 FIT_NAMES = ("exponent", "prefactor", "sqrt_slope")
+# what --select may fix besides the grid dims (Phi's time dim is the fit's own axis)
+SELECTABLE = ("t_traction", "t_row_velocity", "t_velocity_correlation", "layer", "component", "direction")
 
 
 class Skip(Exception):
@@ -49,13 +51,11 @@ def needs_message() -> str:
     return "; ".join(f"{what} need {var} ({key})" for what, (var, key) in NEEDS.items())
 
 
-def _last_time(da, prefix: str = "t_"):
-    """``da`` at the last value of its time dim (if it still has one), and that time."""
-    tdims = [d for d in da.dims if d.startswith(prefix)]
-    if tdims:
-        da = da.isel({tdims[0]: -1})
-    tcoord = [c for c in da.coords if c.startswith(prefix) and da[c].ndim == 0]
-    return da, (float(da[tcoord[0]]) if tcoord else None)
+def _last_time(da, tdim: str):
+    """``da`` at the last value of its time dim ``tdim`` (unless --select chose one), and that time."""
+    if tdim in da.dims:
+        da = da.isel({tdim: -1})
+    return da, (float(da[tdim]) if tdim in da.coords and da[tdim].ndim == 0 else None)
 
 
 def _at(t) -> str:
@@ -67,7 +67,7 @@ class Plan:
 
     def __init__(self, ds: xr.Dataset, selection: dict[str, str]):
         grid = ds.attrs.get("grid_dims", "").split()
-        ds = select(ds, selection)
+        ds = select(ds, selection, allowed=[*grid, *SELECTABLE])
         ones = {d: 0 for d in grid if d in ds.dims and ds.sizes[d] == 1}
         self.ds = ds.isel(ones)
         self.grid = grid
@@ -88,8 +88,10 @@ class Plan:
 
     def note(self, errors: bool = True) -> str:
         parts = [self.fixed] if self.fixed else []
-        if errors:
-            parts.append(f"error bars: jackknife over {self.R} realizations" if self.x else "")
+        if errors and self.x:
+            parts.append(
+                f"error bars: jackknife over {self.R} realizations" if self.R > 1 else "one realization: no error bars"
+            )
         return "; ".join(p for p in parts if p)
 
     def check_panels(self, name: str, values: xr.DataArray, per_panel: list[str]) -> None:
@@ -137,7 +139,7 @@ def _heatmaps(plan: Plan, plt, values, errors, per_panel: list[str], cbar_label:
     nrows = math.ceil(len(combos) / ncols)
     ny, nx = vals.sizes[ydim], vals.sizes[xdim]
     fig, axes = plt.subplots(
-        nrows, ncols, figsize=(1.2 + 2.9 * ncols, 1.0 + 2.5 * nrows), squeeze=False, layout="constrained"
+        nrows, ncols, figsize=(max(6.0, 1.2 + 2.9 * ncols), 1.0 + 2.5 * nrows), squeeze=False, layout="constrained"
     )
     finite = vals.values[np.isfinite(vals.values)]
     lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
@@ -187,7 +189,7 @@ def _title(what: str, plan: Plan, errors_drawn: bool) -> str:
 
 
 def traction(plan: Plan, plt) -> dict:
-    m, t = _last_time(traction_moments(plan.ds, errors=True))
+    m, t = _last_time(traction_moments(plan.ds, errors=True), "t_traction")
     stats = ("mean", "std", "excess_kurtosis")
     layers = m["layer"].values if "layer" in m.dims else [m["layer"].item()]
     comps = m["component"].values if "component" in m.dims else [m["component"].item()]
@@ -244,9 +246,14 @@ def order_parameter(plan: Plan, plt) -> dict:
 
 
 def velocity_correlation(plan: Plan, plt) -> dict:
-    z, t = _last_time(cvv_zero_crossing(plan.ds))
+    z, t = _last_time(cvv_zero_crossing(plan.ds), "t_velocity_correlation")
     tag = f"_t{t:g}" if t is not None else ""
+    max_lag = int(plan.ds["lag"].values.max())
+    if not np.isfinite(z.values).any():
+        raise Skip(f"the C_vv zero crossing: C_vv stays above zero up to the largest lag ({max_lag}) everywhere")
     what = f"C_vv zero crossing{_at(t)} (C_vv is averaged over realizations in the run: no error bars)"
+    if not np.isfinite(z.values).all():
+        what += f"\nmissing: no crossing up to lag {max_lag}"
     if plan.x is not None:
         fig, ax = plt.subplots(figsize=(5.5, 3.8), layout="constrained")
         for d in z["direction"].values if "direction" in z.dims else [z["direction"].item()]:
@@ -267,19 +274,21 @@ def default_rows(n_rows: int) -> list[int]:
 
 def row_velocity(plan: Plan, plt, rows: list[int] | None) -> dict:
     all_rows = plan.ds["row"].values
-    rows = default_rows(all_rows.size) if rows is None else rows
+    rows = default_rows(all_rows.size) if rows is None else sorted(set(rows))
     missing = [r for r in rows if r not in all_rows]
     if missing:
         raise SceneError(f"--rows {missing[0]}: no such row (rows {all_rows.min()}..{all_rows.max()})")
     v = plan.ds["row_velocity"]
-    ms, t = _last_time(mean_sem(v.sel(row=rows)))
+    ms, t = _last_time(mean_sem(v.sel(row=rows)), "t_row_velocity")
     tag = f"_t{t:g}" if t is not None else ""
-    if plan.x is not None:
-        fig, ax = plt.subplots(figsize=(5.5, 3.8), layout="constrained")
-        for r in rows:
-            _lines(plan, ax, ms["mean"].sel(row=r), ms["sem"].sel(row=r), label=f"row {r}")
-        ax.set_ylabel(label(v), fontsize=8)
-        ax.legend(fontsize=7)
+    if plan.x is not None:  # a panel per row: the velocity falls by orders of magnitude from the edge inwards
+        fig, axes = plt.subplots(
+            1, len(rows), figsize=(max(5.5, 3.6 * len(rows)), 3.6), squeeze=False, layout="constrained"
+        )
+        for ax, r in zip(axes[0], rows, strict=True):
+            _lines(plan, ax, ms["mean"].sel(row=r), ms["sem"].sel(row=r))
+            ax.set_title(f"row {r}", fontsize=8)
+        axes[0, 0].set_ylabel(label(v), fontsize=8)
         fig.suptitle(_title(f"row velocity{_at(t)} (error bars: standard error)", plan, False), fontsize=8)
         return {f"row_velocity{tag}": fig}
     mean = ms["mean"].assign_attrs(v.attrs)
@@ -294,7 +303,8 @@ def row_velocity(plan: Plan, plt, rows: list[int] | None) -> dict:
 
 def finite_size(root: xr.Dataset, plt, selection: dict[str, str]) -> dict:
     """s and b of Phi(t) against 1/N, with the weighted fit s = c / N, from the root of an N tree."""
-    ds = select(root, {k: v for k, v in selection.items() if k in root.dims})
+    grid = root.attrs.get("grid_dims", "").split()
+    ds = select(root, {k: v for k, v in selection.items() if k in grid}, allowed=grid)
     if "N" not in ds.dims or ds.sizes["N"] < 2 or "order_parameter" not in ds:
         return {}
     f = fit_order_parameter(ds, errors=True)
@@ -306,7 +316,7 @@ def finite_size(root: xr.Dataset, plt, selection: dict[str, str]) -> dict:
             f"fix some with --select, for example --select {others[0]}={tick_value(f, others[0])}"
         )
     inv = 1.0 / ds["N"].values.astype(np.float64)
-    fig, axes = plt.subplots(1, 2, figsize=(9.5, 3.8), layout="constrained")
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), layout="constrained")
     for combo in combos:
         at = dict(zip(others, combo, strict=True))
         tag = fixed_note(f.isel(at), others)
@@ -315,12 +325,14 @@ def finite_size(root: xr.Dataset, plt, selection: dict[str, str]) -> dict:
         c, ce = proportional_fit(inv, s.values, se.values)
         if np.isfinite(c):
             x = np.linspace(0, 1.1 * inv.max(), 50)
-            axes[0].plot(x, c * x, "-", lw=1, color=bar[0].get_color(), label=f"s = ({c:.3g} ± {ce:.2g}) / N")
-        b, be = f["exponent"].isel(at), f["exponent_error"].isel(at)
-        axes[1].errorbar(inv, b.values, yerr=be.values, fmt="o", ms=4, capsize=3, label=tag or None)
-    axes[0].set_ylabel(label(f["sqrt_slope"]), fontsize=8)
-    axes[1].set_ylabel(label(f["exponent"]), fontsize=8)
-    axes[1].axhline(0.5, color="gray", lw=0.5, ls=":")
+            fit = f"s = ({c:.4f} ± {ce:.4f}) / N" + (f", {tag}" if tag else "")
+            axes[0].plot(x, c * x, "-", lw=1, color=bar[0].get_color(), label=fit)
+        for ax, name in zip(axes[1:], ("prefactor", "exponent"), strict=True):
+            y, e = f[name].isel(at), f[f"{name}_error"].isel(at)
+            ax.errorbar(inv, y.values, yerr=e.values, fmt="o", ms=4, capsize=3, label=tag or None)
+    for ax, name in zip(axes, ("sqrt_slope", "prefactor", "exponent"), strict=True):
+        ax.set_ylabel(label(f[name]), fontsize=8)
+    axes[2].axhline(0.5, color="gray", lw=0.5, ls=":")
     for ax in axes:
         ax.set_xlabel("1 / N (N: " + label(ds["N"]) + ")", fontsize=8)
         ax.set_xlim(left=0)
@@ -364,6 +376,8 @@ def figures(
         for fig in out.values():
             plt.close(fig)
         raise
+    if rows is not None and "row_velocity" not in plan.ds:
+        skipped.append("--rows: this sweep has no row_velocity (observe.row_velocity)")
     if not out:
         raise SceneError("; ".join(skipped))
     if notes is not None:

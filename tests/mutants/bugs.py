@@ -402,8 +402,8 @@ BUGS: tuple[Bug, ...] = (
     Bug(
         "jackknife-without-inflation",
         "membrane_nb/stats.py",
-        "np.sqrt((n - 1) / n * (dev**2).sum(dim))",
-        "np.sqrt((dev**2).sum(dim) / n)",
+        "np.sqrt((n - 1) / n * (dev**2).sum(dim, skipna=False))",
+        "np.sqrt((dev**2).sum(dim, skipna=False) / n)",
         "jackknife errors without the (R - 1) factor: error bars too small by sqrt(R - 1)",
         ("tests/test_stats.py",),
     ),
@@ -437,6 +437,22 @@ BUGS: tuple[Bug, ...] = (
         "vals = values.transpose(*dims, ydim, xdim)",
         "vals = values.transpose(*dims, xdim, ydim)",
         "heat maps drawn with their two grid axes swapped against the tick labels",
+        ("tests/test_figures.py",),
+    ),
+    Bug(
+        "select-any-dim",
+        "membrane_nb/figures/sweeps.py",
+        "ds = select(ds, selection, allowed=[*grid, *SELECTABLE])",
+        "ds = select(ds, selection, allowed=list(ds.dims))",
+        "--select accepts dims a statistic pools over (realization, row, Phi's time) and crashes in it",
+        ("tests/test_figures.py",),
+    ),
+    Bug(
+        "time-of-another-observable",
+        "membrane_nb/figures/sweeps.py",
+        'return da, (float(da[tdim]) if tdim in da.coords and da[tdim].ndim == 0 else None)',
+        'return da, next((float(da[c]) for c in da.coords if c.startswith("t_") and da[c].ndim == 0), None)',
+        "a figure is titled and named with the time another observable was selected at",
         ("tests/test_figures.py",),
     ),
 )
