@@ -402,3 +402,18 @@ def test_a_point_file_draws_as_a_run(one_dim, tmp_path):
 def test_jackknife_error_is_nan_when_a_leave_one_out_estimate_is():
     left_out = xr.DataArray([1.0, np.nan, 2.0], dims="jackknife")
     assert np.isnan(float(stats.jackknife_error(left_out.mean(), left_out)))
+
+
+def test_cvv_heat_maps_have_a_panel_per_direction(three_dim):
+    _, ds = three_dim
+    ds = ds.assign(velocity_correlation=ds["velocity_correlation"] - 0.8)  # the tiny sheet's C_vv, shifted to cross
+    figs = sweeps.figures(ds, {"sigma": "0.1"})
+    z = stats.cvv_zero_crossing(ds.sel(sigma=0.1)).isel(t_velocity_correlation=-1)
+    panels = [ax for ax in figs["cvv_zero_t4"].axes if ax.get_label() != "<colorbar>"]
+    assert len(panels) == 3
+    for ax, d in zip(panels, ds["direction"].values, strict=True):
+        expected = z.sel(direction=d).transpose("kappa", "epsilon").values
+        np.testing.assert_allclose(np.asarray(ax.collections[0].get_array()).reshape(2, 2), expected, rtol=1e-12)
+        assert f"direction = {d}" in ax.get_title()
+    for fig in figs.values():
+        matplotlib.pyplot.close(fig)

@@ -173,3 +173,5 @@ def test_wheel_installs_every_command(tmp_path):
     _sh([cli, "figures", "run.nc", "-o", "figs"], work, env)
     pngs = sorted(p.name for p in (work / "figs").glob("*.png"))
     assert pngs, "membrane-nb figures wrote no PNG"
+    _sh([cli, "figures", "sweep-out/sweep.nc", "-o", "sweep-figs"], work, env)  # the wheel's figures/sweeps.py
+    assert [p.name for p in (work / "sweep-figs").glob("*.png")] == ["tiny-sweep_Phi_fit.png"]
