@@ -450,7 +450,7 @@ BUGS: tuple[Bug, ...] = (
     Bug(
         "time-of-another-observable",
         "membrane_nb/figures/sweeps.py",
-        'return da, (float(da[tdim]) if tdim in da.coords and da[tdim].ndim == 0 else None)',
+        "return da, (float(da[tdim]) if tdim in da.coords and da[tdim].ndim == 0 else None)",
         'return da, next((float(da[c]) for c in da.coords if c.startswith("t_") and da[c].ndim == 0), None)',
         "a figure is titled and named with the time another observable was selected at",
         ("tests/test_figures.py",),
