@@ -417,3 +417,36 @@ def test_cvv_heat_maps_have_a_panel_per_direction(three_dim):
         assert f"direction = {d}" in ax.get_title()
     for fig in figs.values():
         matplotlib.pyplot.close(fig)
+
+
+def test_a_zarr_sweep_draws_as_its_netcdf_twin(one_dim, tmp_path):
+    from membrane_nb.sweep.config import parse_sweep
+    from membrane_nb.sweep.driver import run_sweep
+
+    path, ds = one_dim
+    scene = tmp_path / "base.yaml"
+    scene.write_text(yaml.safe_dump(BASE))
+    store = run_sweep(
+        parse_sweep({"scene": str(scene), "grid": {"epsilon": [0.0, 0.1, 0.2]}}),
+        tmp_path / "z",
+        progress=False,
+        fmt="zarr",
+    )
+    assert store.suffix == ".zarr"
+    written = draw(store, tmp_path / "f")
+    assert sorted(p.name for p in written) == [
+        "sweep_Phi_fit.png",
+        "sweep_row_velocity_t4.png",
+        "sweep_traction_t4.png",
+    ]
+    from membrane_nb.sweep import open_sweep
+
+    z = open_sweep(store)
+    a, b = sweeps.figures(ds, {}), sweeps.figures(z, {})
+    for name in a:  # the same numbers drawn from either file
+        for ax_a, ax_b in zip(a[name].axes, b[name].axes, strict=True):
+            for (_, ya, ea), (_, yb, eb) in zip(_errorbars(ax_a), _errorbars(ax_b), strict=True):
+                np.testing.assert_array_equal(ya, yb)
+                np.testing.assert_array_equal(ea, eb)
+    for fig in [*a.values(), *b.values()]:
+        matplotlib.pyplot.close(fig)
