@@ -152,9 +152,9 @@ def traction_moments(
     out = xr.Dataset(
         {
             # drop_attrs: arithmetic keeps the traction's attributes, its units included
-            "mean": mean.drop_attrs().assign_attrs(attrs["mean"]),
-            "std": np.sqrt(m2).drop_attrs().assign_attrs(attrs["std"]),
-            "excess_kurtosis": (m4 / m2**2 - 3.0).drop_attrs().assign_attrs(attrs["excess_kurtosis"]),
+            "mean": mean.drop_attrs(deep=False).assign_attrs(attrs["mean"]),
+            "std": np.sqrt(m2).drop_attrs(deep=False).assign_attrs(attrs["std"]),
+            "excess_kurtosis": (m4 / m2**2 - 3.0).drop_attrs(deep=False).assign_attrs(attrs["excess_kurtosis"]),
         }
     )
     if errors:
@@ -171,7 +171,7 @@ def traction_moments(
         c4 = e4 - 4 * e1 * e3 + 6 * e1**2 * e2 - 3 * e1**4
         loo = {"mean": mean + e1, "std": np.sqrt(c2), "excess_kurtosis": c4 / c2**2 - 3.0}
         for name, theta in loo.items():
-            err = jackknife_error(out[name], theta.rename({R_DIM: "jackknife"})).drop_attrs()
+            err = jackknife_error(out[name], theta.rename({R_DIM: "jackknife"})).drop_attrs(deep=False)
             out[f"{name}_error"] = err.assign_attrs(
                 attrs[name], long_name=f"jackknife standard error of the {attrs[name]['long_name']}"
             )
@@ -380,7 +380,7 @@ def cell_quantity(ds: xr.Dataset, name: str) -> xr.DataArray:
         out = force_x - m.c0 * vx if name == "traction_x" else -m.c0 * vy
     units, long_name = CELL_QUANTITIES[name]
     attrs = {"units": "1"} if units == "1" else {"units": "1", "model_units": units}  # as the observables
-    return out.transpose(R_DIM, ..., "cell").drop_attrs().assign_attrs(**attrs, long_name=long_name)
+    return out.transpose(R_DIM, ..., "cell").drop_attrs(deep=False).assign_attrs(**attrs, long_name=long_name)
 
 
 def summary_lines(ds: xr.Dataset) -> list[str]:

@@ -176,3 +176,19 @@ def test_cell_traction_refuses_piv_velocities():
     )
     with pytest.raises(ValueError, match="needs the drift velocity"):
         cell_quantity(ds, "traction_x")
+
+
+def test_traction_moments_keep_the_coordinates_attributes_and_own_units():
+    import membrane_nb
+
+    ds = membrane_nb.run(
+        {
+            "model": {"N": 6},
+            "run": {"t_end": 1.0, "dt": 0.5, "realizations": 2},
+            "observe": {"traction": {"layers": [1], "times": [1.0]}},
+        }
+    )
+    m = traction_moments(ds, errors=True)
+    assert m["t_traction"].attrs == ds["t_traction"].attrs and m["layer"].attrs == ds["layer"].attrs
+    assert m["excess_kurtosis"].attrs == {"units": "1", "long_name": "excess kurtosis"}
+    assert m["std_error"].attrs["model_units"] == "f0" and "model_units" not in m["excess_kurtosis_error"].attrs
