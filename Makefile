@@ -53,7 +53,7 @@ docs-figures: reproduce
 # the sweep figures that docs/tutorial.md shows: sweeps/tiny.yaml and sweeps/traction-disorder.yaml run into
 # out/sweeps, every figure drawn into out/sweep-figures, the ones the tutorial shows copied into docs/figures/sweeps
 # (about 1.5 minutes on 2 cores)
-SWEEP_FIGURES := tiny_traction_std_x_t50 tiny_Phi_exponent traction-disorder_traction_std_x_t300 \
+SWEEP_FIGURES := tiny_xi5_traction_std_x_t50 tiny_xi5_Phi_exponent traction-disorder_traction_std_x_t300 \
 	traction-disorder_traction_excess_kurtosis_x_t300 traction-disorder_row_velocity_row0_t300
 sweep-figures: $(STAMP)
 	mkdir -p out/sweeps docs/figures/sweeps

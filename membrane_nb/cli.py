@@ -110,8 +110,9 @@ def _parser() -> argparse.ArgumentParser:
     f.add_argument(
         "--rows",
         type=_rows,
+        action="append",
         metavar="N[,N...]",
-        help="sweeps: the rows of the row-velocity figure (default: 0, N/8 and N/4)",
+        help="sweeps: the rows of the row-velocity figure (default: 0, N/8 and N/4; repeatable)",
     )
     m = sub.add_parser("movie", help="a movie of the sheet over a run's snapshot times (GIF or MP4)")
     m.add_argument("result", help="a run's netCDF file with observe.snapshot at two or more times")
@@ -122,8 +123,10 @@ def _parser() -> argparse.ArgumentParser:
         help="cell colour: speed, phi (-V_X/|V|), vx, vy, traction_x, traction_y (default: speed)",
     )
     m.add_argument("--realization", type=int, default=0, help="which realization (default: 0)")
-    m.add_argument("--max-frames", type=int, default=200, help="at most this many frames, evenly spaced (default: 200)")
-    m.add_argument("--width", type=int, default=720, help="frame width in pixels, 240-1920 (default: 720)")
+    m.add_argument(
+        "--max-frames", type=int, default=200, help="at most this many frames (2-2000), evenly spaced (default: 200)"
+    )
+    m.add_argument("--width", type=int, default=720, help="frame width in pixels, 320-1920 (default: 720)")
     m.add_argument("--fps", type=float, default=10.0, help="frames per second (default: 10)")
     m.add_argument("--no-arrows", action="store_true", help="no velocity arrows")
     m.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -303,7 +306,8 @@ def _figures(args) -> int:
     from .figures import draw
 
     notes: list[str] = []
-    for p in draw(args.result, args.output, select=args.select, rows=args.rows, notes=notes):
+    rows = None if args.rows is None else [r for group in args.rows for r in group]
+    for p in draw(args.result, args.output, select=args.select, rows=rows, notes=notes):
         print(f"wrote {p}")
     for note in notes:
         print(f"not drawn: {note}")

@@ -387,7 +387,10 @@ def summary_lines(ds: xr.Dataset) -> list[str]:
     """A few human-readable lines about a run dataset (physical units in brackets, see ``units``)."""
     lines = []
     R = ds.sizes.get("realization", 0)
-    lines.append(f"scene {ds.attrs.get('scene_name', '?')}: {R} realizations, drive {ds.attrs.get('drive', '?')}")
+    plural = "" if R == 1 else "s"
+    lines.append(
+        f"scene {ds.attrs.get('scene_name', '?')}: {R} realization{plural}, drive {ds.attrs.get('drive', '?')}"
+    )
     if "order_parameter" in ds:
         Phi = ds["order_parameter"].mean("realization")
         fit = power_law_fit(Phi[Phi.dims[0]].values, Phi.values)

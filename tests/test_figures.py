@@ -230,7 +230,7 @@ def test_too_many_panels_ask_for_select(tmp_path, monkeypatch, three_dim):
 def test_cli_writes_the_pngs_of_a_sweep(one_dim, tmp_path, capsys):
     path, _ = one_dim
     out = tmp_path / "figs"
-    assert cli.main(["figures", str(path), "-o", str(out), "--rows", "0,4"]) == 0
+    assert cli.main(["figures", str(path), "-o", str(out), "--rows", "0", "--rows", "4"]) == 0
     printed = capsys.readouterr().out.splitlines()
     names = sorted(p.name for p in out.iterdir())
     assert names == ["sweep_Phi_fit.png", "sweep_row_velocity_t4.png", "sweep_traction_t4.png"]
@@ -310,11 +310,11 @@ def snapshots(tmp_path_factory):
 
 def test_a_gif_has_a_frame_per_snapshot_time(snapshots, tmp_path, capsys):
     out = tmp_path / "sheet.gif"
-    argv = ["movie", str(snapshots), "-o", str(out), "--no-progress", "--width", "301", "--fps", "5"]
+    argv = ["movie", str(snapshots), "-o", str(out), "--no-progress", "--width", "401", "--fps", "5"]
     assert cli.main(argv) == 0
     assert capsys.readouterr().out.strip() == f"wrote {out} (6 frames)"
     with Image.open(out) as im:
-        assert im.n_frames == 6 and im.size[0] == 300 and im.size[1] % 2 == 0  # even sizes
+        assert im.n_frames == 6 and im.size[0] == 400 and im.size[1] % 2 == 0  # even sizes
         assert im.info["duration"] == 200
     assert sorted(p.name for p in tmp_path.iterdir()) == ["sheet.gif"]  # no temporary file left
     # at most --max-frames, evenly spaced with the first and the last
@@ -350,7 +350,7 @@ def test_an_mp4_has_a_frame_per_snapshot_time(snapshots, tmp_path, capsys):
         (["-o", "{tmp}/sheet.avi"], "a movie is .gif or .mp4, got '.avi'"),
         (["-o", "{tmp}/sheet.gif", "--color", "pressure"], "--color: must be one of speed, phi, vx, vy, traction_x"),
         (["-o", "{tmp}/sheet.gif", "--max-frames", "1"], "--max-frames: must be a whole number in 2..2000"),
-        (["-o", "{tmp}/sheet.gif", "--width", "5000"], "--width: must be a whole number of pixels in 240..1920"),
+        (["-o", "{tmp}/sheet.gif", "--width", "5000"], "--width: must be a whole number of pixels in 320..1920"),
         (["-o", "{tmp}/sheet.gif", "--realization", "7"], "--realization 7: not in this run (realizations 0..1)"),
         (["-o", "{tmp}/sheet.gif", "--fps", "0"], "--fps: must be a number in (0, 60]"),
     ],

@@ -452,6 +452,12 @@ def test_a_failed_scheduler_connection_creates_no_folder(tmp_path, capsys):
     assert code == 2
     _one_line(err, "--scheduler: cannot connect to garbage")
     assert not (tmp_path / "zz").exists()
+    # the failed client does not stay the process's default: later netCDF writes take no lock on it
+    import dask
+    from distributed.client import _get_global_client
+
+    assert _get_global_client() is None and dask.config.get("scheduler", None) != "dask.distributed"
+    membrane_nb.io.write_netcdf(membrane_nb.run(TINY_MAPPING), tmp_path / "after.nc")
 
 
 def test_a_grid_too_large_is_refused_at_once(tmp_path):

@@ -38,6 +38,7 @@ from membrane_nb.stats import fit_order_parameter  # noqa: E402
 
 path = Path(sys.argv[1] if len(sys.argv) > 1 else "finite-size/sweep.nc")
 figures = Path(os.environ.get("MEMBRANE_NB_FIGURES", "."))
+figures.mkdir(parents=True, exist_ok=True)
 tree = xr.open_datatree(path)  # a Zarr store: xr.open_datatree(path, engine="zarr")
 print(tree)
 

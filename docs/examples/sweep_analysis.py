@@ -32,6 +32,7 @@ from membrane_nb.stats import fit_order_parameter, mean_sem, traction_moments  #
 
 path = Path(os.environ.get("MEMBRANE_NB_SWEEP", "tiny/sweep.nc"))
 figures = Path(os.environ.get("MEMBRANE_NB_FIGURES", "."))
+figures.mkdir(parents=True, exist_ok=True)
 ds = xr.open_dataset(path)
 print(ds)
 

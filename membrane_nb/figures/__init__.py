@@ -133,6 +133,8 @@ def draw(
             stem = root.attrs["sweep_name"]
     finally:
         data.close()
+    # what --select fixed is in the file names: figures of two selections never replace each other
+    stem += "".join(f"_{dim}{value}" for dim, value in selection.items())
     return save_all(figs, out_dir, stem, plt_())
 
 

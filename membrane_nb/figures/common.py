@@ -118,7 +118,8 @@ def select(ds: xr.Dataset, selection: Mapping[str, str], allowed) -> xr.Dataset:
         else:
             hit = np.flatnonzero(values.astype(str) == text)
         if len(hit) != 1:
-            raise SceneError(f"--select {dim}={text}: no such value (allowed: {value_list(ds, dim)})")
+            more = "; repeat --select for each dimension" if "," in text else ""
+            raise SceneError(f"--select {dim}={text}: no such value (allowed: {value_list(ds, dim)}){more}")
         ds = ds.isel({dim: int(hit[0])})
     return ds
 

@@ -24,7 +24,7 @@ from .common import label, plt_
 
 FORMATS = (".gif", ".mp4")
 # bounds on what one movie may ask for
-MAX_FRAMES, MIN_WIDTH, MAX_WIDTH = 2000, 240, 1920
+MAX_FRAMES, MIN_WIDTH, MAX_WIDTH = 2000, 320, 1920
 # a GIF is assembled in memory (RGBA frames): refuse one above this many bytes of frames
 GIF_BYTES = 2**30
 # arrows per side of the sub-lattice that carries velocity arrows
@@ -98,7 +98,8 @@ def movie(
     max_frames : int
         At most this many frames (2 .. 2000).
     width : int
-        Frame width in pixels (240 .. 1920); the height follows the sheet's shape, both even.
+        Frame width in pixels (320 .. 1920); the height follows the sheet's shape, both even,
+        and the fonts scale with it.
     fps : float
         Frames per second.
     arrows, progress : bool
@@ -143,91 +144,116 @@ def movie(
         vel = one["velocity"].isel(realization=0, t_snapshot=keep).values
         colour = colour.isel(t_snapshot=keep)
         times = one["t_snapshot"].values[keep]
-        N = int(round(math.sqrt(ds.sizes["cell"])))
+        ds_cells = ds.sizes["cell"]
+        N = int(round(math.sqrt(ds_cells)))
         attrs_v = one["velocity"].attrs
+        driven_edge = ds.attrs.get("drive") == "ldm"
     finally:
         ds.close()
 
-    # the view: Y across, X down (row 0, the wound edge, at the top), the same limits in every frame
     y, x = pos[..., 1], pos[..., 0]
+    vy, vx = vel[..., 1], vel[..., 0]
+    # arrows on a sub-lattice, on one scale for the movie: a 99th-percentile arrow (the pulled edge's,
+    # which is a few per cent of the arrows) spans 1.5 spacings
     stride = max(1, math.ceil(N / ARROWS))
-    spacing = stride * math.sqrt(2.0)  # the arrows' sub-lattice spacing along Y, in a0
+    spacing = stride * math.sqrt(2.0)  # along Y, in a0
+    sub = (np.arange(0, N, stride)[:, None] * N + np.arange(0, N, stride)[None, :]).ravel()
+    fast = float(np.percentile(np.hypot(vx[:, sub], vy[:, sub]), 99)) if arrows else 0.0
+    scale = fast / (1.5 * spacing) if fast > 0 else 1.0
+    # the view: Y across, X down (row 0, the wound edge, at the top); every cell and arrow tip of every frame
+    ys, xs = [y], [x]
+    if arrows:
+        ys.append(y[:, sub] + vy[:, sub] / scale)
+        xs.append(x[:, sub] + vx[:, sub] / scale)
     pad = 1.0
-    ylo, yhi = float(y.min()) - pad, float(y.max()) + pad
-    # room above the edge for its arrows (a 95th-percentile arrow spans 0.9 spacings, see below)
-    xlo, xhi = float(x.min()) - pad - (1.2 * spacing if arrows else 0.0), float(x.max()) + pad
+    ylo, yhi = min(float(a.min()) for a in ys) - pad, max(float(a.max()) for a in ys) + pad
+    xlo, xhi = min(float(a.min()) for a in xs) - pad, max(float(a.max()) for a in xs) + pad
     aspect = (xhi - xlo) / (yhi - ylo)
     w_px = width - width % 2
-    h_px = int(min(max(w_px * aspect * 0.9 + 90, 240), 1.5 * w_px))
+    h_px = int(min(max(w_px * aspect * 0.9 + 0.125 * w_px, 0.6 * w_px), 1.5 * w_px))
     h_px -= h_px % 2  # even sizes: the H.264 encoder needs them
     if out.suffix.lower() == ".gif" and len(keep) * w_px * h_px * 4 > GIF_BYTES:
         raise SceneError(
             f"-o {out}: {len(keep)} GIF frames of {w_px} x {h_px} pixels need "
             f"{len(keep) * w_px * h_px * 4 / 2**30:.1f} GiB of memory; lower --max-frames or --width, or write .mp4"
         )
+    values = colour.values
+    # the driven edge of the LDM carries the drive's traction: scale the colours by the other rows
+    bulk = np.arange(ds_cells) // N > 0 if (driven_edge and quantity.startswith("traction")) else slice(None)
+    lo, hi, cmap, extend = colour_scale(values[:, bulk], quantity)
     plt = plt_()
     dpi = 100
-    fig, ax = plt.subplots(figsize=(w_px / dpi, h_px / dpi), dpi=dpi, layout="constrained")
-    ax.set_xlim(ylo, yhi)
-    ax.set_ylim(xhi, xlo)
-    ax.set_aspect("equal")
-    ax.set_xlabel(f"Y [{attrs_v.get('model_units', 'a0/t0').split('/')[0]}]", fontsize=8)
-    ax.set_ylabel(f"X [{attrs_v.get('model_units', 'a0/t0').split('/')[0]}] (wound edge at the top)", fontsize=8)
-    values = colour.values
-    finite = values[np.isfinite(values)]
-    lo, hi = np.percentile(finite, [1, 99]) if finite.size else (0.0, 1.0)
-    if quantity == "phi":
-        lo, hi = -1.0, 1.0
-    cmap = "RdBu_r" if lo < 0 < hi else "viridis"
-    if cmap == "RdBu_r":
-        m = max(-lo, hi)
-        lo, hi = -m, m
-    if hi <= lo:
-        hi = lo + 1e-12
-    if cmap == "RdBu_r":
-        ax.set_facecolor("0.8")  # the map is white at zero: cells at rest must not vanish
-    # a dot about 0.7 a0 across: the cells' spacing in points
-    px_per_unit = (w_px * 0.8) / (yhi - ylo)
-    size = (0.7 * px_per_unit * 72 / dpi) ** 2
-    dots = ax.scatter(y[0], x[0], c=values[0], s=size, cmap=cmap, vmin=lo, vmax=hi, marker="o", linewidths=0)
-    fig.colorbar(dots, ax=ax, label=label(colour), shrink=0.8)
-    quiver = None
-    if arrows:
-        rows = np.arange(0, N, stride)
-        cols = np.arange(0, N, stride)
-        sub = (rows[:, None] * N + cols[None, :]).ravel()
-        speed = np.hypot(vel[:, sub, 0], vel[:, sub, 1])
-        typical = float(np.percentile(speed, 95)) if speed.size else 0.0
-        scale = typical / (0.9 * spacing) if typical > 0 else 1.0  # a 95th-percentile arrow spans 0.9 spacings
-        quiver = ax.quiver(
-            y[0, sub], x[0, sub], vel[0, sub, 1], vel[0, sub, 0],
-            angles="xy", scale_units="xy", scale=scale, width=0.002, color="k", alpha=0.8,
+    unit = attrs_v.get("model_units", "a0/t0").split("/")[0]
+    fonts = {"font.size": 10 * min(max(w_px / 720, 0.7), 2.2)}
+    if out.suffix.lower() == ".mp4":
+        fonts["animation.ffmpeg_path"] = ffmpeg_path()
+    with plt.rc_context(fonts):
+        fig, ax = plt.subplots(figsize=(w_px / dpi, h_px / dpi), dpi=dpi, layout="constrained")
+        ax.set_xlim(ylo, yhi)
+        ax.set_ylim(xhi, xlo)
+        ax.set_aspect("equal")
+        ax.set_xlabel(f"Y [{unit}]", fontsize="small")
+        ax.set_ylabel(f"X [{unit}], wound edge at the top", fontsize="small")
+        # a dot about 0.7 a0 across; a thin grey rim keeps the cells that the map draws white visible
+        px_per_unit = (w_px * 0.8) / (yhi - ylo)
+        size = (0.7 * px_per_unit * 72 / dpi) ** 2
+        dots = ax.scatter(
+            y[0], x[0], c=values[0], s=size, cmap=cmap, vmin=lo, vmax=hi, marker="o",
+            edgecolors="0.6" if cmap == "RdBu_r" else "none", linewidths=0.3,
         )  # fmt: skip
-    title = ax.set_title("", fontsize=9)
+        fig.colorbar(dots, ax=ax, label=label(colour), shrink=0.8, extend=extend)
+        quiver = None
+        if arrows:
+            quiver = ax.quiver(
+                y[0, sub], x[0, sub], vy[0, sub], vx[0, sub],
+                angles="xy", scale_units="xy", scale=scale, width=0.002, color="k", alpha=0.8,
+            )  # fmt: skip
+        title = ax.set_title("", fontsize="medium")
 
-    def frame(k: int) -> None:
-        dots.set_offsets(np.column_stack([y[k], x[k]]))
-        dots.set_array(values[k])
-        if quiver is not None:
-            quiver.set_offsets(np.column_stack([y[k, sub], x[k, sub]]))
-            quiver.set_UVC(vel[k, sub, 1], vel[k, sub, 0])
-        title.set_text(f"t = {times[k]:g} t0   (frame {k + 1} of {len(keep)}, realization {realization})")
+        def frame(k: int) -> None:
+            dots.set_offsets(np.column_stack([y[k], x[k]]))
+            dots.set_array(values[k])
+            if quiver is not None:
+                quiver.set_offsets(np.column_stack([y[k, sub], x[k, sub]]))
+                quiver.set_UVC(vy[k, sub], vx[k, sub])
+            title.set_text(f"t = {times[k]:g} t0   (frame {k + 1} of {len(keep)}, realization {realization})")
 
-    if out.suffix.lower() == ".gif":
-        writer = animation.PillowWriter(fps=fps)
-    else:
-        plt.rcParams["animation.ffmpeg_path"] = ffmpeg_path()
-        writer = animation.FFMpegWriter(fps=fps, codec="libx264", extra_args=["-pix_fmt", "yuv420p", "-f", "mp4"])
-    from ..progress import bar
+        if out.suffix.lower() == ".gif":
+            writer = animation.PillowWriter(fps=fps)
+        else:
+            writer = animation.FFMpegWriter(fps=fps, codec="libx264", extra_args=["-pix_fmt", "yuv420p", "-f", "mp4"])
+        from ..progress import bar
 
-    try:
-        with atomic_write(out, keep_suffix=True) as tmp, writer.saving(fig, str(tmp), dpi):
-            with bar(f"movie {out.name}", enabled=progress, unit="frame") as report:
-                for k in range(len(keep)):
-                    frame(k)
-                    writer.grab_frame()
-                    if report is not None:
-                        report(k + 1, len(keep))
-    finally:
-        plt.close(fig)
+        try:
+            with atomic_write(out, keep_suffix=True) as tmp, writer.saving(fig, str(tmp), dpi):
+                with bar(f"movie {out.name}", enabled=progress, unit="frame") as report:
+                    for k in range(len(keep)):
+                        frame(k)
+                        writer.grab_frame()
+                        if report is not None:
+                            report(k + 1, len(keep))
+        finally:
+            plt.close(fig)
     return out, len(keep)
+
+
+def colour_scale(values: np.ndarray, quantity: str) -> tuple[float, float, str, str]:
+    """(vmin, vmax, colormap, colour-bar extend) for a movie's values, the same in every frame.
+
+    The 1st to 99th percentile; ``phi`` on [-1, 1]. A quantity of both signs, neither much
+    smaller than the other (the smaller side at least a tenth), gets a diverging map symmetric
+    about 0; otherwise viridis. ``extend`` says which ends of the bar are clipped.
+    """
+    finite = values[np.isfinite(values)]
+    if not finite.size:
+        return 0.0, 1.0, "viridis", "neither"
+    lo, hi = (-1.0, 1.0) if quantity == "phi" else (float(v) for v in np.percentile(finite, [1, 99]))
+    cmap = "viridis"
+    if lo < 0 < hi and min(-lo, hi) >= 0.1 * max(-lo, hi):
+        m = max(-lo, hi)
+        lo, hi, cmap = -m, m, "RdBu_r"
+    if hi <= lo:
+        hi = lo + max(abs(lo), 1.0) * 1e-12
+    below, above = bool((finite < lo).any()), bool((finite > hi).any())
+    extend = {(True, True): "both", (True, False): "min", (False, True): "max"}.get((below, above), "neither")
+    return lo, hi, cmap, extend

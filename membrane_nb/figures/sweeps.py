@@ -73,9 +73,10 @@ class Plan:
         self.grid = grid
         self.varying = [d for d in grid if d in self.ds.dims]
         if not self.varying:
+            key = self.ds["point_key"].item() if "point_key" in self.ds else "<key>"
             raise SceneError(
                 "--select leaves a single grid point: nothing to draw against (membrane-nb figures draws its "
-                "point file DIR/point-<key>.nc as a run)"
+                f"point file point-{key}.nc, beside the sweep file, as a run)"
             )
         self.fixed = fixed_note(self.ds, grid)
         self.R = self.ds.sizes.get("realization", 0)
@@ -289,7 +290,8 @@ def row_velocity(plan: Plan, plt, rows: list[int] | None) -> dict:
             _lines(plan, ax, ms["mean"].sel(row=r), ms["sem"].sel(row=r))
             ax.set_title(f"row {r}", fontsize=8)
         axes[0, 0].set_ylabel(label(v), fontsize=8)
-        fig.suptitle(_title(f"row velocity{_at(t)} (error bars: standard error)", plan, False), fontsize=8)
+        what = f"row velocity{_at(t)} (error bars: standard error over {plan.R} realizations)"
+        fig.suptitle(_title(what, plan, False), fontsize=8)
         return {f"row_velocity{tag}": fig}
     mean = ms["mean"].assign_attrs(v.attrs)
     plan.check_panels("row velocity", mean.isel(row=0), [])
@@ -377,7 +379,16 @@ def figures(
             plt.close(fig)
         raise
     if rows is not None and "row_velocity" not in plan.ds:
-        skipped.append("--rows: this sweep has no row_velocity (observe.row_velocity)")
+        skipped.append(
+            "--rows: row velocities of a sweep over N are in its groups N<n>, not collected over N"
+            if "sweep_groups" in ds.attrs
+            else "--rows: this sweep has no row_velocity (observe.row_velocity)"
+        )
+    if "traction_mean" in plan.ds and "traction" not in plan.ds:
+        skipped.append(
+            "traction statistics of a sweep over N: the root holds traction_mean, traction_std and "
+            "traction_excess_kurtosis without their realizations (no error bars); the traction is in the groups N<n>"
+        )
     if not out:
         raise SceneError("; ".join(skipped))
     if notes is not None:

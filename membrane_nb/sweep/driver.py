@@ -484,11 +484,21 @@ def run_points(cfg: SweepConfig, batch: list[Point], out_dir: str, *args) -> lis
 
 
 def _connect(scheduler: str):
-    from dask.distributed import Client
+    from dask.distributed import Client, default_client
 
+    try:
+        before = default_client()
+    except ValueError:
+        before = None
     try:
         return Client(scheduler, timeout=CONNECT_TIMEOUT_S)
     except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        # the failed client stays the process's default (and dask's scheduler setting) unless closed:
+        # every later xarray write in this process would then take a lock on the unreachable scheduler
+        with contextlib.suppress(ValueError):
+            failed = default_client()
+            if failed is not before:
+                failed.close()
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise SceneError(f"--scheduler: cannot connect to {scheduler} ({reason[:100]})") from None
 
