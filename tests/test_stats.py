@@ -5,6 +5,7 @@ import pytest
 import xarray as xr
 from scipy import optimize, stats
 
+import membrane_nb
 from membrane_nb.stats import (
     cell_quantity,
     cvv_zero_crossing,
@@ -143,8 +144,6 @@ def test_proportional_fit_against_curve_fit(rng):
 
 @pytest.mark.parametrize("drive", ["ldm", "pm"])
 def test_cell_traction_is_the_traction_observable_by_force_balance(drive):
-    import membrane_nb
-
     ds = membrane_nb.run(
         {
             "model": {"N": 8, "drive": drive, "xi": 3.0, "kappa": [0.25, 0.75], "sigma": 0.1},
@@ -165,8 +164,6 @@ def test_cell_traction_is_the_traction_observable_by_force_balance(drive):
 
 
 def test_cell_traction_refuses_piv_velocities():
-    import membrane_nb
-
     ds = membrane_nb.run(
         {
             "model": {"N": 6},
@@ -179,8 +176,6 @@ def test_cell_traction_refuses_piv_velocities():
 
 
 def test_traction_moments_keep_the_coordinates_attributes_and_own_units():
-    import membrane_nb
-
     ds = membrane_nb.run(
         {
             "model": {"N": 6},

@@ -32,6 +32,7 @@ def open_input(path: Path) -> tuple[str, xr.Dataset | xr.DataTree]:
     Anything else is a one-line :class:`SceneError` that says what would do.
     """
     from ..io import open_run
+    from ..sweep import open_sweep
 
     if path.is_dir() and not _is_zarr(path):
         inside = [n for n in ("sweep.nc", "sweep.zarr") if (path / n).exists()]
@@ -40,19 +41,16 @@ def open_input(path: Path) -> tuple[str, xr.Dataset | xr.DataTree]:
     if not path.exists():
         raise SceneError(f"{path}: no such file")
     try:
-        if _is_zarr(path):
-            from ..sweep import open_sweep
-
-            ds = open_sweep(path)
-        else:
-            ds = open_run(path)
+        ds = open_sweep(path) if _is_zarr(path) else open_run(path)
     except (OSError, ValueError, RuntimeError, KeyError) as exc:
         what = "Zarr" if _is_zarr(path) else "netCDF"
         raise SceneError(f"{path}: cannot be read as {what} ({str(exc).splitlines()[0][:80]})") from None
     attrs = ds.attrs
-    if "sweep_groups" in attrs:
+    if isinstance(ds, xr.DataTree):  # open_sweep's answer for a sweep over N
+        return "tree", ds
+    if "sweep_groups" in attrs:  # the same tree in netCDF, opened as a run: open_sweep opens the groups
         ds.close()
-        return "tree", xr.open_datatree(path, engine="zarr" if _is_zarr(path) else "netcdf4")
+        return "tree", open_sweep(path)
     if "sweep_name" in attrs:
         return "sweep", ds
     if "scene_yaml" not in attrs:

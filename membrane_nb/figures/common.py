@@ -124,6 +124,11 @@ def select(ds: xr.Dataset, selection: Mapping[str, str], allowed) -> xr.Dataset:
     return ds
 
 
+def fmt(v) -> str:
+    """A coordinate value as a user would type it: ``5`` for 5.0, strings as they are."""
+    return f"{v:g}" if isinstance(v, (int, float, np.integer, np.floating)) else str(v)
+
+
 def value_list(ds: xr.Dataset, dim: str) -> str:
     """The values of a dimension as a user would type them (a kappa axis: index and range)."""
     if dim == "kappa" and "kappa_min" in ds.coords:
@@ -131,14 +136,14 @@ def value_list(ds: xr.Dataset, dim: str) -> str:
             f"{i} ([{lo:g}, {hi:g}])"
             for i, lo, hi in zip(ds[dim].values, ds["kappa_min"].values, ds["kappa_max"].values, strict=True)
         )
-    return ", ".join(f"{v:g}" if isinstance(v, (float, np.floating)) else str(v) for v in ds[dim].values)
+    return ", ".join(fmt(v) for v in ds[dim].values)
 
 
 def tick_labels(ds: xr.Dataset, dim: str) -> list[str]:
     """One label per value of a grid dimension (a kappa axis: ``[kappa_min, kappa_max]``)."""
     if dim == "kappa" and "kappa_min" in ds.coords:
         return [f"[{lo:g}, {hi:g}]" for lo, hi in zip(ds["kappa_min"].values, ds["kappa_max"].values, strict=True)]
-    return [f"{v:g}" if isinstance(v, (float, np.floating)) else str(v) for v in ds[dim].values]
+    return [fmt(v) for v in ds[dim].values]
 
 
 def grid_label(ds: xr.Dataset, dim: str) -> str:
@@ -158,6 +163,5 @@ def fixed_note(ds, dims: list[str]) -> str:
         if d == "kappa" and "kappa_min" in ds.coords:
             parts.append(f"kappa in [{ds['kappa_min'].item():g}, {ds['kappa_max'].item():g}]")
         else:
-            v = ds[d].item()
-            parts.append(f"{d} = {v:g}" if isinstance(v, (int, float)) else f"{d} = {v}")
+            parts.append(f"{d} = {fmt(ds[d].item())}")
     return ", ".join(parts)

@@ -25,7 +25,7 @@ import xarray as xr
 
 from ..params import SceneError
 from ..stats import cvv_zero_crossing, fit_order_parameter, mean_sem, proportional_fit, traction_moments
-from .common import fixed_note, grid_label, label, plt_, select, tick_labels
+from .common import fixed_note, fmt, grid_label, label, plt_, select, tick_labels
 
 # the most panels one figure of heat maps gets; beyond, --select must fix dimensions
 MAX_PANELS = 16
@@ -56,6 +56,12 @@ def _last_time(da, tdim: str):
     if tdim in da.dims:
         da = da.isel({tdim: -1})
     return da, (float(da[tdim]) if tdim in da.coords and da[tdim].ndim == 0 else None)
+
+
+def _restore(data, dims: tuple[str, ...]):
+    """``data`` with each of ``dims`` that --select made a scalar coordinate a dim of length 1 again."""
+    scalar = [d for d in dims if d in data.coords and d not in data.dims]
+    return data.expand_dims(scalar) if scalar else data
 
 
 def _at(t) -> str:
@@ -108,8 +114,8 @@ class Plan:
 
 
 def tick_value(da, dim: str) -> str:
-    v = da[dim].values[0]
-    return f"{v:g}" if isinstance(v, (float, np.floating)) else str(v)
+    """The first value of ``dim`` as ``--select`` takes it (a kappa axis: its index, 0)."""
+    return fmt(da[dim].values[0])
 
 
 # -- drawing primitives -------------------------------------------------------------------------------
@@ -191,9 +197,9 @@ def _title(what: str, plan: Plan, errors_drawn: bool) -> str:
 
 def traction(plan: Plan, plt) -> dict:
     m, t = _last_time(traction_moments(plan.ds, errors=True), "t_traction")
+    m = _restore(m, ("layer", "component"))
     stats = ("mean", "std", "excess_kurtosis")
-    layers = m["layer"].values if "layer" in m.dims else [m["layer"].item()]
-    comps = m["component"].values if "component" in m.dims else [m["component"].item()]
+    layers, comps = m["layer"].values, m["component"].values
     tag = f"_t{t:g}" if t is not None else ""
     if plan.x is not None:
         fig, axes = plt.subplots(
@@ -203,24 +209,20 @@ def traction(plan: Plan, plt) -> dict:
             for si, stat in enumerate(stats):
                 ax = axes[ci, si]
                 for layer in layers:
-                    at = {k: v for k, v in (("layer", layer), ("component", comp)) if k in m[stat].dims}
+                    at = {"layer": layer, "component": comp}
                     _lines(plan, ax, m[stat].sel(at), m[f"{stat}_error"].sel(at), label=f"layer {layer}")
                 ax.set_ylabel(label(m[stat], f"T_{str(comp).upper()}: ", width=34), fontsize=8)
         axes[0, 0].legend(fontsize=7)
         fig.suptitle(_title(f"traction{_at(t)}", plan, True), fontsize=9)
         return {f"traction{tag}": fig}
     out = {}
-    per_panel = ["layer"] if "layer" in m.dims else []
-    plan.check_panels("traction", m["mean"].isel(component=0) if "component" in m.dims else m["mean"], per_panel)
-    figs = []
+    plan.check_panels("traction", m["mean"].isel(component=0), ["layer"])
     for stat in stats:
         for comp in comps:
-            v = m[stat].sel(component=comp) if "component" in m[stat].dims else m[stat]
-            e = m[f"{stat}_error"].sel(component=comp) if "component" in m[stat].dims else m[f"{stat}_error"]
-            figs.append((f"traction_{stat}_{comp}{tag}", v, e, label(m[stat], f"T_{str(comp).upper()}: ")))
-    for name, v, e, cbar in figs:
-        title = _title(f"{cbar.splitlines()[0]}{_at(t)} (±: jackknife over {plan.R} realizations)", plan, False)
-        out[name] = _heatmaps(plan, plt, v, e, per_panel, cbar, title)
+            v, e = m[stat].sel(component=comp), m[f"{stat}_error"].sel(component=comp)
+            cbar = label(m[stat], f"T_{str(comp).upper()}: ")
+            title = _title(f"{cbar.splitlines()[0]}{_at(t)} (±: jackknife over {plan.R} realizations)", plan, False)
+            out[f"traction_{stat}_{comp}{tag}"] = _heatmaps(plan, plt, v, e, ["layer"], cbar, title)
     return out
 
 
@@ -248,6 +250,7 @@ def order_parameter(plan: Plan, plt) -> dict:
 
 def velocity_correlation(plan: Plan, plt) -> dict:
     z, t = _last_time(cvv_zero_crossing(plan.ds), "t_velocity_correlation")
+    z = _restore(z, ("direction",))
     tag = f"_t{t:g}" if t is not None else ""
     max_lag = int(plan.ds["lag"].values.max())
     if not np.isfinite(z.values).any():
@@ -257,15 +260,14 @@ def velocity_correlation(plan: Plan, plt) -> dict:
         what += f"\nmissing: no crossing up to lag {max_lag}"
     if plan.x is not None:
         fig, ax = plt.subplots(figsize=(5.5, 3.8), layout="constrained")
-        for d in z["direction"].values if "direction" in z.dims else [z["direction"].item()]:
-            _lines(plan, ax, z.sel(direction=d) if "direction" in z.dims else z, None, label=str(d))
+        for d in z["direction"].values:
+            _lines(plan, ax, z.sel(direction=d), None, label=str(d))
         ax.set_ylabel(label(z), fontsize=8)
         ax.legend(fontsize=7, title="direction", title_fontsize=7)
         fig.suptitle(_title(what, plan, False), fontsize=8)
         return {f"cvv_zero{tag}": fig}
-    per_panel = ["direction"] if "direction" in z.dims else []
-    plan.check_panels("C_vv zero crossing", z, per_panel)
-    return {f"cvv_zero{tag}": _heatmaps(plan, plt, z, None, per_panel, label(z), _title(what, plan, False))}
+    plan.check_panels("C_vv zero crossing", z, ["direction"])
+    return {f"cvv_zero{tag}": _heatmaps(plan, plt, z, None, ["direction"], label(z), _title(what, plan, False))}
 
 
 def default_rows(n_rows: int) -> list[int]:
