@@ -24,6 +24,13 @@ VELOCITIES = ("drift", "piv")
 MAX_TIMES = 10**6  # observation times of one observable
 MAX_N = 2**31 - 1  # lattice size; far beyond any machine's memory, but a bound the index types hold
 MAX_MAGNITUDE = 1e100  # no parameter beyond this: larger ones overflow the float64 arithmetic
+# a scene or sweep file, or a --set value: its size, and the nodes (values, keys, lists, mappings) of its
+# expanded YAML, an alias counting every node of what it repeats. The pure-Python YAML parser takes about
+# 10 us and 300 bytes per node; 100 000 nodes parse in about 1 s and 40 MB. A real scene has some hundred
+# nodes; a listed series of times is one node per time, so fewer than MAX_YAML_NODES times can be listed
+# in a file (MAX_TIMES only through ``every``, or a list given from Python)
+MAX_YAML_BYTES = 2**20
+MAX_YAML_NODES = 100_000
 
 
 class SceneError(ValueError):
@@ -38,15 +45,88 @@ class SceneError(ValueError):
         self.where = where
 
 
+class _Full(Exception):
+    """The preview of :func:`short` has its characters."""
+
+
+def _preview(value, out: list[str], room: list[int], inside: set[int]) -> None:
+    """Append the pieces of ``repr(value)`` to ``out`` until ``room[0]`` characters are written.
+
+    Containers are walked piece by piece, so that a list of 10^9 items (or a structure a YAML alias
+    repeats) is never turned into one string; ``inside`` holds the containers being written, as
+    ``repr`` writes ``[...]`` for a list inside itself.
+    """
+
+    def put(text: str) -> None:
+        out.append(text)
+        room[0] -= len(text)
+        if room[0] <= 0:
+            raise _Full
+
+    if isinstance(value, (list, tuple, dict, set, frozenset)) and type(value).__repr__ in (
+        list.__repr__,
+        tuple.__repr__,
+        dict.__repr__,
+        set.__repr__,
+        frozenset.__repr__,
+    ):
+        if id(value) in inside:
+            put("{...}" if isinstance(value, dict) else "[...]")
+            return
+        if isinstance(value, (set, frozenset)) and not value:
+            put(repr(value))
+            return
+        inside.add(id(value))
+        opening, closing = {list: "[]", tuple: "()", dict: "{}"}.get(type(value), "{}")
+        if isinstance(value, frozenset):
+            opening, closing = "frozenset({", "})"
+        put(opening)
+        for i, item in enumerate(value.items() if isinstance(value, dict) else value):
+            if i:
+                put(", ")
+            if isinstance(value, dict):
+                _preview(item[0], out, room, inside)
+                put(": ")
+                item = item[1]
+            _preview(item, out, room, inside)
+        if isinstance(value, tuple) and len(value) == 1:
+            put(",")
+        put(closing)
+        inside.discard(id(value))
+    elif isinstance(value, str):
+        put(repr(value[: room[0] + 1]) if len(value) > room[0] else repr(value))
+    elif isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 1000:
+        put(f"<an integer of about {int(value.bit_length() * math.log10(2)) + 1} digits>")
+    else:
+        put(repr(value))
+
+
 def short(value, limit: int = 60) -> str:
-    """``repr(value)``, cut to about ``limit`` characters for an error message."""
-    text = repr(value)
-    return text if len(text) <= limit else f"{text[: limit - 3]}... ({len(text)} characters)"
+    """``repr(value)``, cut to about ``limit`` characters for an error message.
+
+    Only about ``limit`` characters of the repr are ever built (a value that YAML aliases repeat a
+    billion times costs no more than a short one); a cut value says how long it is.
+    """
+    out: list[str] = []
+    try:
+        _preview(value, out, [limit + 1], set())
+    except _Full:
+        pass
+    text = "".join(out)
+    if len(text) <= limit:
+        return text
+    if isinstance(value, str):
+        size = f" ({len(value)} characters)"
+    elif isinstance(value, (list, tuple, dict, set, frozenset)):
+        size = f" ({type(value).__name__} of {len(value)} items)"
+    else:
+        size = ""
+    return f"{text[: limit - 3]}...{size}"
 
 
 def did_you_mean(name: str, allowed) -> str:
     """``"; did you mean 'x'?"`` for the closest of ``allowed``, or ``""``: the hint of every unknown-key error."""
-    close = difflib.get_close_matches(name, [str(a) for a in allowed], n=1)
+    close = difflib.get_close_matches(name[:100], [str(a) for a in allowed], n=1)
     return f"; did you mean '{close[0]}'?" if close else ""
 
 
@@ -58,6 +138,18 @@ def _meta(units: str, doc: str, kind: str = "", allowed: str = "") -> dict:
     scene schema and the key tables of docs/scenes.md are generated from these.
     """
     return {"units": units, "doc": doc, "kind": kind, "allowed": allowed}
+
+
+def _num(x: float) -> str:
+    """``x`` for a message: as ``:g`` writes it when that reads back as ``x``, else every digit.
+
+    Two times 1e-10 apart are then written apart (``1.0 and 1.0000000001``, not ``1 and 1``).
+    """
+    text = f"{x:g}"
+    try:
+        return text if float(text) == x else repr(float(x))
+    except (TypeError, ValueError, OverflowError):
+        return short(x)
 
 
 def _require(ok: bool, key: str, message: str) -> None:
@@ -237,7 +329,7 @@ class RunParams:
         _require(
             last < 2**63,
             "run.realizations",
-            f"first_realization + realizations - 1 = {last} exceeds the largest realization index 2**63 - 1",
+            f"first_realization + realizations - 1 = {short(last)} exceeds the largest realization index 2**63 - 1",
         )
         _require(
             math.isfinite(self.tolerance) and self.tolerance > 0,
@@ -273,7 +365,9 @@ class RunParams:
         if self.auto_dt:
             raise ValueError("run.dt is auto: choose it first (membrane_nb.autodt.choose)")
         s = t / self.dt
-        _require(abs(s - round(s)) < 1e-6, key, f"time {t:g} is not a whole number of steps of dt = {self.dt:g}")
+        _require(
+            abs(s - round(s)) < 1e-6, key, f"time {_num(t)} is not a whole number of steps of dt = {_num(self.dt)}"
+        )
         return int(round(s))
 
 
@@ -350,8 +444,8 @@ class TractionSpec(Times):
     def check(self, model: ModelParams, key: str) -> None:
         _require(len(self.layers) > 0, f"{key}.layers", "must list at least one layer")
         for i, n in enumerate(self.layers):
-            _require(0 <= n < model.N, f"{key}.layers", f"layer {n} is outside [0, N = {model.N})")
-            _require(n not in self.layers[:i], f"{key}.layers", f"layer {n} is listed twice")
+            _require(0 <= n < model.N, f"{key}.layers", f"layer {short(n)} is outside [0, N = {model.N})")
+            _require(n not in self.layers[:i], f"{key}.layers", f"layer {short(n)} is listed twice")
 
 
 @dataclass(frozen=True)
@@ -374,12 +468,12 @@ class CorrelationSpec(Times):
         _require(
             0 <= lo <= hi < model.N,
             f"{key}.rows",
-            f"must be [first, last] with 0 <= first <= last < N = {model.N}, got {list(self.rows)}",
+            f"must be [first, last] with 0 <= first <= last < N = {model.N}, got {short(list(self.rows))}",
         )
         _require(
             0 <= self.max_lag < model.N,
             f"{key}.max_lag",
-            f"must be an integer in [0, N = {model.N}), got {self.max_lag}",
+            f"must be an integer in [0, N = {model.N}), got {short(self.max_lag)}",
         )
 
 
@@ -461,6 +555,9 @@ class Scene:
     name: str = "scene"
     text: str = ""
     dt_auto: str = ""  # how run.dt: auto was resolved, if it was
+    # the file or built-in scene it was read from ("" for a mapping): what the command line puts in
+    # front of an error that concerns the whole scene; not part of the scene's identity
+    source: str = field(default="", compare=False)
 
     def __post_init__(self) -> None:
         m, r, o = self.model, self.run, self.observe
@@ -470,28 +567,35 @@ class Scene:
                 "use a smaller dt or set run.allow_unstable_dt: true"
             )
         for name, spec in o.timed().items():
-            key = f"observe.{name}.times"
+            # the key the user wrote: times, or every (whose times start at t = 0)
+            every = getattr(spec, "every", None) is not None
+            key = f"observe.{name}.every" if every else f"observe.{name}.times"
             _require(len(spec.times) > 0, key, "must list at least one time")
             _require(
                 len(spec.times) <= MAX_TIMES, key, f"lists {len(spec.times)} times; at most {MAX_TIMES} are allowed"
             )
             seen: dict[int, float] = {}
             for t in spec.times:
-                _require(0 <= t <= r.t_end, key, f"time {t:g} is outside [0, t_end = {r.t_end:g}]")
+                _require(0 <= t <= r.t_end, key, f"time {_num(t)} is outside [0, t_end = {_num(r.t_end)}]")
                 if o.velocity == "piv" and OBSERVABLE_KEYS.get(name, True):  # it needs velocities
                     _require(
                         t >= o.piv_interval - 1e-12,
                         key,
-                        f"time {t:g} is earlier than observe.piv_interval = {o.piv_interval:g}",
+                        f"time {_num(t)} is earlier than observe.piv_interval = {_num(o.piv_interval)}"
+                        + (
+                            " (every starts at t = 0; with velocity: piv list the times from piv_interval on)"
+                            if every
+                            else ""
+                        ),
                     )
                 if r.auto_dt:
                     continue
                 s = r.step_of(t, key)
                 if s in seen:
                     raise SceneError(
-                        f"{key}: time {t:g} is listed twice"
+                        f"{key}: time {_num(t)} is listed twice"
                         if seen[s] == t
-                        else f"{key}: times {seen[s]:g} and {t:g} are the same step of dt = {r.dt:g}; "
+                        else f"{key}: times {_num(seen[s])} and {_num(t)} are the same step of dt = {_num(r.dt)}; "
                         "list each observation time once"
                     )
                 seen[s] = t

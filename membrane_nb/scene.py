@@ -14,6 +14,8 @@ import copy
 import dataclasses
 import math
 import numbers
+import os
+import sys
 from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
@@ -25,6 +27,8 @@ import yaml
 from .params import (
     MAX_MAGNITUDE,
     MAX_TIMES,
+    MAX_YAML_BYTES,
+    MAX_YAML_NODES,
     ModelParams,
     ObserveParams,
     RunParams,
@@ -38,8 +42,14 @@ from .params import (
 DEFAULT_SCENE = "demo"
 
 
+def clip(key: str, limit: int = 80) -> str:
+    """A dotted key (or a key the user wrote) for a message: at most about ``limit`` characters."""
+    key = str(key)
+    return key if len(key) <= limit else f"{key[: limit - 3]}..."
+
+
 def _unknown(key: str, name: str, allowed) -> SceneError:
-    return SceneError(f"{key}: unknown key{did_you_mean(name, allowed)} (allowed: {', '.join(allowed)})")
+    return SceneError(f"{clip(key)}: unknown key{did_you_mean(name, allowed)} (allowed: {', '.join(allowed)})")
 
 
 def _number(key: str, v: Any, kind: str) -> float | int:
@@ -190,7 +200,7 @@ def _observe(conv: dict, run: RunParams) -> ObserveParams:
     return ObserveParams(requested=requested, **settings)
 
 
-def _build(raw: dict, name: str) -> Scene:
+def _build(raw: dict, name: str, source: str = "") -> Scene:
     conv = _check(raw, schema(), "")
     run_raw = conv.get("run", {})
     if "tolerance" in run_raw and run_raw.get("dt") != "auto":
@@ -205,9 +215,9 @@ def _build(raw: dict, name: str) -> Scene:
         resolved = copy.deepcopy(raw)
         resolved["run"] = {**resolved["run"], "dt": dt, **({"integrator": integrator} if integrator else {})}
         resolved["run"].pop("tolerance", None)
-        return dataclasses.replace(_build(resolved, name), dt_auto=note)
+        return dataclasses.replace(_build(resolved, name, source), dt_auto=note)
     text = yaml.safe_dump(raw, sort_keys=False, default_flow_style=None)
-    return Scene(model=model, run=run, observe=observe, name=name, text=text)
+    return Scene(model=model, run=run, observe=observe, name=name, text=text, source=source)
 
 
 def builtin_names() -> list[str]:
@@ -286,16 +296,110 @@ def _duplicate_keys(node: Any, path: str, seen: set[int]) -> None:
             _duplicate_keys(v, f"{path}[{i}]", seen)
 
 
-def parse_yaml(text: str) -> Any:
+class YAMLLimitError(SceneError):
+    """Valid YAML that is refused: too large, aliases that expand too far, a recursive alias."""
+
+
+class _BoundedLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that counts the nodes of the expanded document while composing it.
+
+    Every node composed counts one; an alias counts every node of the subtree its anchor names (as
+    measured when that subtree was composed), since validation, copies and messages see it expanded.
+    Past ``max_nodes`` it refuses at once, before anything is constructed: an alias bomb (9 levels of
+    ``&a [*b, *b, ...]``) or a list of a million values costs what the first ``max_nodes`` nodes cost.
+    An alias inside its own anchor (a value that contains itself) and an anchor defined twice are refused
+    with their names and lines.
+    """
+
+    def __init__(self, text: str, max_nodes: int | None) -> None:
+        super().__init__(text)
+        self._max_nodes = max_nodes
+        self._nodes = 0  # nodes of the expanded document so far
+        self._aliased = 0  # of them, repeated by aliases
+        self._sizes: dict[str, int] = {}  # anchor -> nodes of its expanded subtree
+
+    def _count(self, n: int, event, alias: str | None = None) -> None:
+        self._nodes += n
+        if alias is not None:
+            self._aliased += n
+        if self._max_nodes is None or self._nodes <= self._max_nodes:
+            return
+        line = event.start_mark.line + 1
+        if self._aliased:
+            at = f"alias *{clip(alias, 40)}" if alias is not None else "the document"
+            raise YAMLLimitError(
+                f"line {line}: YAML aliases expand to more than {self._max_nodes} nodes ({at} repeats "
+                f"{self._aliased if alias is None else n} of them); a scene or sweep may have at most "
+                f"{self._max_nodes} values, aliases counted expanded (docs/scenes.md, Limits)"
+            )
+        raise YAMLLimitError(
+            f"line {line}: has more than {self._max_nodes} YAML values (list items, keys and values); at "
+            f"most {self._max_nodes} are allowed, so a long series of observation times is written with "
+            "every: (docs/scenes.md, Limits)"
+        )
+
+    def compose_node(self, parent, index):
+        event = self.peek_event()
+        if isinstance(event, yaml.AliasEvent):
+            anchor = event.anchor
+            if anchor in self.anchors:  # an undefined alias is the parser's error
+                if anchor not in self._sizes:
+                    raise YAMLLimitError(
+                        f"line {event.start_mark.line + 1}: alias *{clip(anchor, 40)} is used inside its own "
+                        f"anchor &{clip(anchor, 40)} (line {self.anchors[anchor].start_mark.line + 1}), a value "
+                        "that contains itself; no scene value does"
+                    )
+                self._count(self._sizes[anchor], event, alias=anchor)
+            return super().compose_node(parent, index)
+        anchor = getattr(event, "anchor", None)
+        if anchor is not None and anchor in self.anchors:
+            first, second = self.anchors[anchor].start_mark.line + 1, event.start_mark.line + 1
+            raise SceneError(
+                f"not valid YAML at line {second}: anchor &{clip(anchor, 40)} defined twice (lines {first} and "
+                f"{second}); give each anchor its own name"
+            )
+        before = self._nodes
+        self._count(1, event)
+        node = super().compose_node(parent, index)
+        if anchor is not None:
+            self._sizes[anchor] = self._nodes - before
+        return node
+
+    def construct_yaml_int(self, node):
+        try:
+            return super().construct_yaml_int(node)
+        except ValueError:  # more digits than int() converts (sys.get_int_max_str_digits)
+            raise YAMLLimitError(
+                f"line {node.start_mark.line + 1}: an integer of {len(node.value)} digits; at most "
+                f"{sys.get_int_max_str_digits()} digits are allowed"
+            ) from None
+
+
+_BoundedLoader.add_constructor("tag:yaml.org,2002:int", _BoundedLoader.construct_yaml_int)
+
+
+def parse_yaml(text: str, *, limits: bool = True) -> Any:
     """Parse YAML text strictly: a key written twice in one mapping is an error, at any depth.
+
+    With ``limits`` (the default; off only for YAML the package wrote itself), a text of more than
+    :data:`~membrane_nb.params.MAX_YAML_BYTES` characters, or whose expanded document has more than
+    :data:`~membrane_nb.params.MAX_YAML_NODES` nodes (aliases counted expanded), is refused while it is
+    parsed: the work is bounded whatever the text.
 
     Raises
     ------
     SceneError
-        One line: where the YAML is invalid (line and problem), or which key is duplicated.
+        One line: where the YAML is invalid (line and problem), which key is duplicated, or which
+        limit the text exceeds (a :class:`YAMLLimitError`).
     """
+    if limits and len(text) > MAX_YAML_BYTES:
+        raise YAMLLimitError(
+            f"the YAML text has {len(text)} characters; at most {MAX_YAML_BYTES} (1 MiB) are allowed "
+            "(docs/scenes.md, Limits)"
+        )
     try:
-        loader = yaml.SafeLoader(text)  # what yaml.safe_load does, with the composed tree checked first
+        # what yaml.safe_load does, with the composed tree counted and checked first
+        loader = _BoundedLoader(text, MAX_YAML_NODES if limits else None)
         try:
             node = loader.get_single_node()
             if node is None:
@@ -313,17 +417,35 @@ def parse_yaml(text: str) -> Any:
         raise SceneError("not valid YAML: nested too deeply") from None
 
 
+def _too_large(path, size: str, what: str) -> SceneError:
+    return YAMLLimitError(
+        f"{path}: is {size} bytes; a {what} file may have at most {MAX_YAML_BYTES} bytes (1 MiB; a long series "
+        "of observation times is written with every:, docs/scenes.md, Limits)"
+    )
+
+
 def read_text(path: str | Path, what: str = "scene") -> str:
-    """The text of a YAML input file; a binary, netCDF or non-UTF-8 file is a one-line error."""
+    """The text of a YAML input file; a binary, netCDF or non-UTF-8 file is a one-line error.
+
+    A file of more than :data:`~membrane_nb.params.MAX_YAML_BYTES` bytes is refused by its size, before
+    it is read (a device or pipe that never ends, after that many bytes).
+    """
     try:
-        data = Path(path).read_bytes()
+        with open(path, "rb") as f:
+            data = f.read(8)
+            if data.startswith((b"\x89HDF", b"CDF\x01", b"CDF\x02", b"CDF\x05")):
+                hint = " (membrane-nb figures draws a run's netCDF file)" if what == "scene" else ""
+                raise SceneError(f"{path}: is a netCDF file, not a {what} YAML file{hint}")
+            size = os.fstat(f.fileno()).st_size
+            if size > MAX_YAML_BYTES:
+                raise _too_large(path, str(size), what)
+            data += f.read(MAX_YAML_BYTES + 1 - len(data))
+            if len(data) > MAX_YAML_BYTES:
+                raise _too_large(path, f"more than {MAX_YAML_BYTES}", what)
     except IsADirectoryError:
         raise SceneError(f"{path}: is a folder, not a {what} file") from None
     except OSError as exc:
         raise SceneError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    if data.startswith((b"\x89HDF", b"CDF\x01", b"CDF\x02", b"CDF\x05")):
-        hint = " (membrane-nb figures draws a run's netCDF file)" if what == "scene" else ""
-        raise SceneError(f"{path}: is a netCDF file, not a {what} YAML file{hint}")
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError:
@@ -381,8 +503,10 @@ def parse_assignment(text: str) -> tuple[str, Any]:
         raise SceneError(f"--set: expected KEY=VALUE with a key, got {short(text)}")
     try:
         return key, parse_yaml(value)
+    except YAMLLimitError as exc:
+        raise SceneError(f"--set {clip(key)}: value {short(value)}: {exc}") from None
     except SceneError as exc:
-        raise SceneError(f"--set {key[:80]}: value {short(value)} is {exc}") from None
+        raise SceneError(f"--set {clip(key)}: value {short(value)} is {exc}") from None
 
 
 def _bare_key(name: str) -> str:
@@ -409,7 +533,9 @@ def apply_overrides(raw: dict, overrides: Mapping[str, Any]) -> dict:
         if "." not in dotted and dotted not in keys_of:
             dotted = _bare_key(dotted)
         if dotted in spelled:
-            raise SceneError(f"{dotted}: set twice (as {spelled[dotted]} and as {given[:80]}); set it once")
+            raise SceneError(
+                f"{clip(dotted)}: set twice (as {clip(spelled[dotted])} and as {clip(given)}); set it once"
+            )
         spelled[dotted] = given
         parts = dotted.split(".")
         node_schema: Any = keys_of
@@ -418,7 +544,7 @@ def apply_overrides(raw: dict, overrides: Mapping[str, Any]) -> dict:
             key = ".".join(parts[: i + 1])
             if not isinstance(node_schema, dict):
                 parent = ".".join(parts[:i])
-                raise SceneError(f"{key[:80]}: {parent} is a value, not a section; set it as {parent}=VALUE")
+                raise SceneError(f"{clip(key)}: {parent} is a value, not a section; set it as {parent}=VALUE")
             if part not in node_schema:
                 raise _unknown(key, part, node_schema)
             node_schema = node_schema[part]
@@ -472,13 +598,15 @@ def load_scene(
     if isinstance(source, Scene):
         if not overrides:
             return source
-        raw, name = parse_yaml(source.text) or {}, source.name
+        raw, name = parse_yaml(source.text, limits=False) or {}, source.name  # text the package wrote
+        origin = source.source
     else:
         raw, name = read_raw(source)
+        origin = "" if isinstance(source, Mapping) else str(source)
     try:
         if overrides:
             raw = apply_overrides(raw, overrides)
-        return _build(raw, name)
+        return _build(raw, name, origin)
     except SceneError as exc:
         if exc.where is None and not isinstance(source, Mapping):
             exc.where = source.name if isinstance(source, Scene) else str(source)
@@ -489,7 +617,10 @@ def require_observables(scene: Scene) -> Scene:
     """Refuse a scene that would record nothing (an empty ``observe`` section)."""
     if scene.observe.records_nothing:
         keys = ", ".join(schema()["observe"])
-        raise SceneError(f"observe: nothing to record; ask for at least one observable ({keys}; docs/scenes.md)")
+        raise SceneError(
+            f"observe: nothing to record; ask for at least one observable ({keys}; docs/scenes.md)",
+            where=scene.source or None,  # the file or built-in scene, in front of the message as for any other
+        )
     return scene
 
 

@@ -13,6 +13,8 @@ Every error is a one-line :class:`SceneError` naming the file and the key.
 
 from __future__ import annotations
 
+import math
+import numbers
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -24,6 +26,7 @@ from ..params import SceneError, did_you_mean, short
 from ..scene import (
     apply_overrides,
     builtin_names,
+    clip,
     load_scene,
     parse_yaml,
     plain,
@@ -68,11 +71,12 @@ class SweepConfig:
 
 
 def _err(where: str, key: str, msg: str) -> SceneError:
-    return SceneError(f"{where}: {key}: {msg}")
+    return SceneError(f"{where}: {clip(key)}: {msg}")
 
 
 def parse_sweep(raw: Any, where: str = "sweep", text: str = "") -> SweepConfig:
     """Check a parsed sweep mapping and build the :class:`SweepConfig`."""
+    raw = plain(raw)  # NumPy scalars given from Python as Python numbers (the provenance text is YAML)
     if not isinstance(raw, dict):
         raise SceneError(f"{where}: a sweep must be a mapping with scene, set and grid")
     for key in raw:
@@ -146,6 +150,8 @@ def _grid_axis(where: str, key: str, values: Any) -> tuple[str, tuple]:
         raise _err(where, f"grid.{key}", f"expected a non-empty list, got {short(values)}")
     if model_keys[key] in ("int", "float", "kappa"):
         values = [_yaml11_number(v) for v in values]
+    if model_keys[key] == "int":  # N: [16.0, 12] is N = 16 and 12 (groups N16, N12); 16.5 is refused per point
+        values = [_integral(v) for v in values]
     if key == "kappa":
         vals = []
         for v in values:
@@ -193,6 +199,19 @@ def _yaml11_number(v):
         except ValueError:
             return v
     return v
+
+
+def _integral(v):
+    """A grid value of an integer key: a whole number (``16.0``, ``np.int64(16)``) as a Python int."""
+    if isinstance(v, bool) or not isinstance(v, numbers.Real):
+        return v
+    if isinstance(v, numbers.Integral):
+        return int(v)
+    try:
+        f = float(v)
+    except (OverflowError, ValueError):
+        return v
+    return int(f) if math.isfinite(f) and f.is_integer() else v
 
 
 def _same_value(a, b) -> bool:
