@@ -1,5 +1,7 @@
 """membrane-nb figures (a run's panels, a sweep's statistics) and membrane-nb movie."""
 
+import re
+
 import matplotlib
 import matplotlib.pyplot
 import numpy as np
@@ -233,9 +235,12 @@ def test_cli_writes_the_pngs_of_a_sweep(one_dim, tmp_path, capsys):
     assert cli.main(["figures", str(path), "-o", str(out), "--rows", "0", "--rows", "4"]) == 0
     printed = capsys.readouterr().out.splitlines()
     names = sorted(p.name for p in out.iterdir())
-    assert names == ["sweep_Phi_fit.png", "sweep_row_velocity_t4.png", "sweep_traction_t4.png"]
+    assert names == ["sweep_Phi_fit.png", "sweep_rows0-4_row_velocity_t4.png", "sweep_traction_t4.png"]
     assert printed == [
-        *(f"wrote {out / n}" for n in ["sweep_traction_t4.png", "sweep_Phi_fit.png", "sweep_row_velocity_t4.png"]),
+        *(
+            f"wrote {out / n}"
+            for n in ["sweep_traction_t4.png", "sweep_Phi_fit.png", "sweep_rows0-4_row_velocity_t4.png"]
+        ),
         "not drawn: the C_vv zero crossing: C_vv stays above zero up to the largest lag (3) everywhere",
     ]
     for n in names:
@@ -450,3 +455,175 @@ def test_a_zarr_sweep_draws_as_its_netcdf_twin(one_dim, tmp_path):
                 np.testing.assert_array_equal(ea, eb)
     for fig in [*a.values(), *b.values()]:
         matplotlib.pyplot.close(fig)
+
+
+# -- file names carry the choices that apply; labels carry units; physical-units files ------------------
+
+
+def test_a_figure_name_carries_the_select_and_rows_choices_that_apply_to_it(one_dim, three_dim, tmp_path):
+    path, _ = three_dim
+    out = tmp_path / "f"
+    names = sorted(p.name for p in draw(path, out, select=["sigma=0.1", "layer=2"]))
+    traction = [n for n in names if "traction" in n]
+    others = [n for n in names if "traction" not in n]
+    assert traction and all(n.startswith("sweep_sigma0.1_layer2_traction_") for n in traction), names
+    # a grid dim applies to every figure, a layer only to the traction's
+    assert any(n.startswith("sweep_sigma0.1_Phi_") for n in others), names
+    assert "sweep_sigma0.1_row_velocity_row0_t4.png" in others, names
+    assert not any("layer" in n for n in others), names
+    # a time of one observable is in the names of its figures only
+    path, _ = one_dim
+    names = sorted(p.name for p in draw(path, tmp_path / "g", select=["t_traction=2"]))
+    assert names == ["sweep_Phi_fit.png", "sweep_row_velocity_t4.png", "sweep_t_traction2_traction_t2.png"]
+    # two --rows choices (and the default rows) into one folder: three row-velocity figures, none replaced
+    out = tmp_path / "h"
+    for rows in (None, [0], [4, 0, 4]):
+        draw(path, out, rows=rows)
+    rv = sorted(p.name for p in out.iterdir() if "row_velocity" in p.name)
+    assert rv == ["sweep_row_velocity_t4.png", "sweep_rows0-4_row_velocity_t4.png", "sweep_rows0_row_velocity_t4.png"]
+    # a heat map per row is named by its row already: --rows adds nothing to it
+    names = [p.name for p in draw(three_dim[0], tmp_path / "i", select=["sigma=0.1"], rows=[0, 3])]
+    assert sorted(n for n in names if "row_velocity" in n) == [
+        "sweep_sigma0.1_row_velocity_row0_t4.png",
+        "sweep_sigma0.1_row_velocity_row3_t4.png",
+    ]
+
+
+@pytest.fixture(scope="module")
+def all_panels(tmp_path_factory):
+    """A run file with every panel of membrane-nb figures, and a snapshot."""
+    ds = membrane_nb.run(
+        {
+            "model": {"N": 16, "delta": 0.2},
+            "run": {"t_end": 20.0, "dt": 0.1, "realizations": 2},
+            "observe": {
+                "row_velocity": {"times": [10.0, 20.0]},
+                "order_parameter": {"every": 2.0},
+                "traction": {"layers": [3, 4], "times": [20.0]},
+                "velocity_correlation": {"rows": [4, 12], "times": [20.0], "max_lag": 5},
+                "snapshot": {"times": [20.0]},
+            },
+        }
+    )
+    return write_netcdf(ds, tmp_path_factory.mktemp("all") / "all.nc")
+
+
+def test_run_figures_label_traction_densities_and_times_with_units(all_panels):
+    from membrane_nb.figures import runs
+
+    ds = xr.load_dataset(all_panels)
+    figs = runs.figures(ds)
+    fig = figs["fig34_traction_t20"]
+    assert "t = 20 t0" in fig.get_suptitle()
+    for ax, comp in zip(fig.axes, "XY", strict=True):
+        assert ax.get_xlabel() == f"T_{comp} [1e-3 f0]"
+        # the density of a traction in 1e-3 f0 is per 1e-3 f0
+        assert ax.get_ylabel() == "probability density [(1e-3 f0)^-1]"
+    legend = [t.get_text() for t in figs["fig2a_row_velocity"].axes[0].get_legend().get_texts()]
+    assert "engine, t = 10 t0" in legend and "engine, t = 20 t0" in legend
+    assert any(text.startswith("Eq. 4, t = 20 t0") for text in legend), legend
+    legend = [t.get_text() for t in figs["fig5_cvv"].axes[0].get_legend().get_texts()]
+    assert legend == ["y, t = 20 t0", "diag_p, t = 20 t0", "diag_m, t = 20 t0"]
+    for f in figs.values():
+        matplotlib.pyplot.close(f)
+
+
+def _shown(fig):
+    """(labels, arrays): every label and every number a Figure shows, in drawing order."""
+    texts, arrays = [fig.get_suptitle()], []
+    for ax in fig.axes:
+        texts += [ax.get_xlabel(), ax.get_ylabel(), ax.get_title()]
+        if ax.get_legend() is not None:
+            texts += [t.get_text() for t in ax.get_legend().get_texts()]
+        for line in ax.lines:
+            arrays += [np.asarray(line.get_xdata(), float), np.asarray(line.get_ydata(), float)]
+        for c in ax.collections:
+            for part in (c.get_array(), getattr(c, "U", None), getattr(c, "V", None)):
+                if part is not None:
+                    arrays.append(np.asarray(part, float))
+            if hasattr(c, "get_coordinates"):  # a heat map's cell edges (a kymograph's times)
+                arrays.append(np.asarray(c.get_coordinates(), float))
+            if hasattr(c, "get_segments"):  # error bars
+                arrays += [np.asarray(s, float) for s in c.get_segments()]
+            arrays.append(np.asarray(c.get_offsets(), float))
+    return texts, arrays
+
+
+def _draw_shown(monkeypatch, path, out, **kw):
+    """``draw(path, out, **kw)``, and what each written figure showed, by file name."""
+    import membrane_nb.figures as figures_pkg
+    from membrane_nb.figures.common import save_all  # not an earlier call's record
+
+    shown = {}
+
+    def record(figs, out_dir, stem, plt):
+        shown.update({f"{stem}_{name}.png": _shown(fig) for name, fig in figs.items()})
+        return save_all(figs, out_dir, stem, plt)
+
+    with monkeypatch.context() as patch:
+        patch.setattr(figures_pkg, "save_all", record)
+        written = draw(path, out, **kw)
+    assert sorted(p.name for p in written) == sorted(shown)
+    return shown
+
+
+def _assert_same_figures(model, physical):
+    assert sorted(physical) == sorted(model)
+    for name, (texts, arrays) in model.items():
+        ptexts, parrays = physical[name]
+        assert ptexts == texts, name  # the labels: model units
+        assert len(parrays) == len(arrays), name
+        for a, b in zip(arrays, parrays, strict=True):
+            np.testing.assert_allclose(b, a, rtol=1e-12, atol=0, equal_nan=True, err_msg=name)
+    labels = " ".join(t for texts, _ in physical.values() for t in texts).replace("\n", " ")
+    units = set(re.findall(r"\[([^\[\]]+)\]", labels))  # what the labels put in brackets
+    assert units & {"a0", "a0/t0", "f0", "1e-3 f0"}, units
+    assert not units & {"um", "h", "um/h", "Pa", "N", "N/m", "N s/m", "1e-3 Pa", "(1e-3 Pa)^-1"}, units
+    assert re.search(r"t = [0-9.]+ t0", labels) and not re.search(r"t = [0-9.e+-]+ h\b", labels)
+
+
+def test_a_physical_units_run_file_draws_as_its_model_units_twin(all_panels, tmp_path, monkeypatch):
+    from membrane_nb.units import to_physical
+
+    (tmp_path / "phys").mkdir()
+    phys = write_netcdf(to_physical(xr.load_dataset(all_panels)), tmp_path / "phys" / "all.nc")
+    model = _draw_shown(monkeypatch, all_panels, tmp_path / "model-figs")
+    physical = _draw_shown(monkeypatch, phys, tmp_path / "phys-figs")
+    assert len(model) == 5
+    _assert_same_figures(model, physical)
+    assert "-<V_X> [a0/t0]" in physical["all_fig2a_row_velocity.png"][0]
+    assert "T_X [1e-3 f0]" in physical["all_fig34_traction_t20.png"][0]
+    assert "Figs. 3/4, traction distributions at t = 20 t0" in physical["all_fig34_traction_t20.png"][0]
+
+
+@pytest.mark.parametrize("grid,select", [("one_dim", []), ("three_dim", ["sigma=0.1"])])
+def test_a_physical_units_sweep_file_draws_as_its_model_units_twin(grid, select, request, tmp_path, monkeypatch):
+    from membrane_nb.units import to_physical
+
+    path, ds = request.getfixturevalue(grid)
+    (tmp_path / "phys").mkdir()
+    phys = write_netcdf(to_physical(ds), tmp_path / "phys" / "sweep.nc")
+    model = _draw_shown(monkeypatch, path, tmp_path / "model-figs", select=select)
+    physical = _draw_shown(monkeypatch, phys, tmp_path / "phys-figs", select=select)
+    _assert_same_figures(model, physical)
+    labels = " ".join(t for texts, _ in physical.values() for t in texts)
+    assert "[a0/t0]" in labels and "[f0]" in labels
+
+
+def test_a_movie_of_a_physical_units_run_file_is_that_of_its_model_units_twin(snapshots, tmp_path):
+    from membrane_nb.figures.movie import movie
+    from membrane_nb.units import to_physical
+
+    phys = write_netcdf(to_physical(xr.load_dataset(snapshots)), tmp_path / "phys.nc")
+    frames = {}
+    for name, src in (("model", snapshots), ("physical", phys)):
+        out, n = movie(src, tmp_path / f"{name}.gif", width=320, progress=False)
+        assert n == 6
+        with Image.open(out) as im:
+            assert im.format == "GIF" and im.n_frames == 6
+            frames[name] = []
+            for k in range(im.n_frames):
+                im.seek(k)
+                frames[name].append(np.asarray(im.convert("RGB")))
+    for a, b in zip(frames["model"], frames["physical"], strict=True):
+        np.testing.assert_array_equal(a, b)

@@ -52,6 +52,19 @@ def label(da: xr.DataArray, prefix: str = "", width: int = 44) -> str:
     return textwrap.fill(text, width)
 
 
+def at_time(t, coord: xr.DataArray | None = None) -> str:
+    """``t = 500 t0``: an observation time with the unit of its coordinate ``coord`` (default t0).
+
+    Examples
+    --------
+    >>> import xarray as xr
+    >>> at_time(500.0), at_time(1.5, xr.DataArray([1.5], attrs={"units": "h"}))
+    ('t = 500 t0', 't = 1.5 h')
+    """
+    unit = unit_of(coord.attrs) if coord is not None else "t0"
+    return f"t = {fmt(t)} {unit or 't0'}"
+
+
 def save_all(figs: dict, out_dir: Path, stem: str, plt) -> list[Path]:
     """Write each figure of ``figs`` (name -> Figure) as ``out_dir/STEM_NAME.png``; returns the paths.
 

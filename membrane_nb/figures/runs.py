@@ -14,16 +14,15 @@ from __future__ import annotations
 
 import numpy as np
 import xarray as xr
-import yaml
 
 from ..params import SceneError
-from ..scene import load_scene
+from ..scene import load_scene, parse_yaml
 from ..theory import chain_velocity, continuum_velocity
-from .common import plt_
+from .common import at_time, plt_, unit_of
 
 
 def _scene(ds):
-    return load_scene(yaml.safe_load(ds.attrs["scene_yaml"]))
+    return load_scene(parse_yaml(ds.attrs["scene_yaml"]))  # bounded, as any YAML the package reads
 
 
 def fig2a(ds, plt):
@@ -31,27 +30,28 @@ def fig2a(ds, plt):
     m = sc.model
     kappa0 = 0.5 * (m.kappa_min + m.kappa_max)
     v = -ds["row_velocity"].mean("realization")
+    times = ds["t_row_velocity"]
     n = ds["row"].values
     force = -m.F0 * (np.exp(-n / m.xi) if m.drive == "pm" else (n == 0).astype(float))
     fig, ax = plt.subplots(figsize=(5, 3.6))
     for i, t in enumerate(v["t_row_velocity"].values):
         if t <= 0:
             continue
-        line = ax.semilogy(n, v.isel(t_row_velocity=i), "o", ms=3, label=f"engine, t = {t:g}")[0]
+        line = ax.semilogy(n, v.isel(t_row_velocity=i), "o", ms=3, label=f"engine, {at_time(t, times)}")[0]
         ax.semilogy(
             n,
             -continuum_velocity(m.drive, n, t, m.F0, m.c0, kappa0, m.xi),
             "-",
             color=line.get_color(),
             lw=1,
-            label=f"Eq. {'3' if m.drive == 'pm' else '4'}, t = {t:g}",
+            label=f"Eq. {'3' if m.drive == 'pm' else '4'}, {at_time(t, times)}",
         )
         ax.semilogy(
             n, -chain_velocity(m.N, kappa0, m.c0, force, t), ":", color=line.get_color(), lw=1.5, label="exact chain"
         )
     ax.set_ylim(1e-6, 3 * float(v.max()))
     ax.set_xlabel("row n")
-    ax.set_ylabel("-<V_X> [a0/t0]")
+    ax.set_ylabel(f"-<V_X> [{unit_of(ds['row_velocity'].attrs) or 'a0/t0'}]")
     ax.set_title(f"Fig. 2a, {m.drive.upper()} (kappa0 = {kappa0:g} in the 1-D curves)", fontsize=9)
     ax.legend(fontsize=6)
     return {"fig2a_row_velocity": fig}
@@ -91,6 +91,8 @@ def fig2bc(ds, plt):
 def fig34(ds, plt):
     out = {}
     tr = ds["traction"]
+    # the values are drawn in thousandths of the traction's unit, the density in their inverse
+    unit = f"1e-3 {unit_of(tr.attrs) or 'f0'}"
     for it, t in enumerate(tr["t_traction"].values):
         fig, axes = plt.subplots(1, 2, figsize=(8, 3.4))
         for ax, comp in zip(axes, ("x", "y"), strict=True):
@@ -103,10 +105,10 @@ def fig34(ds, plt):
                 mu, sd = x.mean(), x.std()
                 g = np.exp(-((mid - mu) ** 2) / (2 * sd**2)) / (sd * np.sqrt(2 * np.pi))
                 ax.semilogy(mid, g, "-", color=line.get_color(), lw=1, label=f"Gaussian, layer {layer}")
-            ax.set_xlabel(f"T_{comp.upper()} [1e-3 f0]")
-            ax.set_ylabel("probability density")
+            ax.set_xlabel(f"T_{comp.upper()} [{unit}]")
+            ax.set_ylabel(f"probability density [({unit})^-1]")
             ax.legend(fontsize=6)
-        fig.suptitle(f"Figs. 3/4, traction distributions at t = {t:g}", fontsize=9)
+        fig.suptitle(f"Figs. 3/4, traction distributions at {at_time(t, tr['t_traction'])}", fontsize=9)
         fig.tight_layout()
         out[f"fig34_traction_t{t:g}"] = fig
     return out
@@ -123,7 +125,7 @@ def fig5(ds, plt):
                 c.isel(t_velocity_correlation=it).sel(direction=d),
                 styles[str(d)],
                 ms=3,
-                label=f"{d}, t = {t:g}",
+                label=f"{d}, {at_time(t, c['t_velocity_correlation'])}",
             )
     ax.axhline(0, color="gray", lw=0.5)
     ax.set_xlabel("lag (cells along Y, bonds along a diagonal)")
@@ -137,8 +139,11 @@ def fig5(ds, plt):
             if "velocity_correlation_note" in ds.attrs
             else 40
         )
-        rows = np.arange(lo, lo + 8)
-        cols = np.arange(N // 2 - 4, N // 2 + 4)
+        n = min(8, N)  # a window of n x n cells inside the lattice, however small it is
+        lo = max(0, min(lo, N - n))
+        rows = np.arange(lo, lo + n)
+        first_col = max(0, min(N // 2 - n // 2, N - n))
+        cols = np.arange(first_col, first_col + n)
         cells = (rows[:, None] * N + cols[None, :]).ravel()
         pos = ds["position"].isel(realization=0, t_snapshot=-1).values[cells]
         vel = ds["velocity"].isel(realization=0, t_snapshot=-1).values[cells]
@@ -146,7 +151,7 @@ def fig5(ds, plt):
         inset.quiver(pos[:, 1], pos[:, 0], vel[:, 1], vel[:, 0], angles="xy")
         inset.set_xticks([])
         inset.set_yticks([])
-        inset.set_title("8 x 8 bulk velocities (Y across, X down)", fontsize=5)
+        inset.set_title(f"{n} x {n} bulk velocities (Y across, X down)", fontsize=5)
     return {"fig5_cvv": fig}
 
 

@@ -25,7 +25,7 @@ import xarray as xr
 
 from ..params import SceneError
 from ..stats import cvv_zero_crossing, fit_order_parameter, mean_sem, proportional_fit, traction_moments
-from .common import fixed_note, fmt, grid_label, label, plt_, select, tick_labels
+from .common import at_time, fixed_note, fmt, grid_label, label, plt_, select, tick_labels
 
 # the most panels one figure of heat maps gets; beyond, --select must fix dimensions
 MAX_PANELS = 16
@@ -41,6 +41,14 @@ NEEDS = {
 FIT_NAMES = ("exponent", "prefactor", "sqrt_slope")
 # what --select may fix besides the grid dims (Phi's time dim is the fit's own axis)
 SELECTABLE = ("t_traction", "t_row_velocity", "t_velocity_correlation", "layer", "component", "direction")
+# the figures (by the start of their names) each of SELECTABLE applies to; a grid dim applies to all
+APPLIES = {
+    "traction": ("t_traction", "layer", "component"),
+    "Phi_": (),
+    "cvv_zero": ("t_velocity_correlation", "direction"),
+    "row_velocity": ("t_row_velocity",),
+    "finite_size": (),
+}
 
 
 class Skip(Exception):
@@ -65,7 +73,7 @@ def _restore(data, dims: tuple[str, ...]):
 
 
 def _at(t) -> str:
-    return f" at t = {t:g} t0" if t is not None else ""
+    return f" at {at_time(t)}" if t is not None else ""
 
 
 class Plan:
@@ -111,6 +119,29 @@ class Plan:
                 f"{name}: {n} heat-map panels ({sizes}) exceed {MAX_PANELS}; fix some with --select, "
                 f"for example --select {first}={tick_value(values, first)}"
             )
+
+
+def file_name(name: str, selection: dict[str, str], rows: list[int] | None = None) -> str:
+    """What follows the sweep's name in the file name of figure ``name``: the choices that apply to it.
+
+    Each ``--select`` item that changes the figure, as ``DIMVALUE`` in the order given: a grid
+    dim for every figure, the others (:data:`SELECTABLE`) only for the figures :data:`APPLIES`
+    names; then ``rows0-5-10`` (``--rows``) for the row-velocity figure with a panel per row (a heat
+    map per row is named by its row already). Figures of different choices never share a name.
+
+    Examples
+    --------
+    >>> sel = {"xi": "5", "t_row_velocity": "300", "layer": "4"}
+    >>> file_name("traction_std_x_t50", sel), file_name("row_velocity_t300", sel, rows=[10, 0, 5, 0])
+    ('xi5_layer4_traction_std_x_t50', 'xi5_t_row_velocity300_rows0-5-10_row_velocity_t300')
+    >>> file_name("row_velocity_row0_t300", sel, rows=[0, 5]), file_name("Phi_fit", {})
+    ('xi5_t_row_velocity300_row_velocity_row0_t300', 'Phi_fit')
+    """
+    applies = next((dims for start, dims in APPLIES.items() if name.startswith(start)), SELECTABLE)
+    tags = [f"{dim}{value}" for dim, value in selection.items() if dim not in SELECTABLE or dim in applies]
+    if rows and name.startswith("row_velocity") and not name.startswith("row_velocity_row"):
+        tags.append("rows" + "-".join(str(r) for r in sorted(set(rows))))
+    return "_".join([*tags, name])
 
 
 def tick_value(da, dim: str) -> str:
