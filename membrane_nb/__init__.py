@@ -34,4 +34,8 @@ def __getattr__(name):  # lazy: keep `import membrane_nb` cheap
         from .io import open_run
 
         return open_run
-    raise AttributeError(name)
+    raise AttributeError(f"module 'membrane_nb' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:  # the lazy names too: tab completion in a notebook lists run, open_run, ...
+    return sorted(set(globals()) | set(__all__))

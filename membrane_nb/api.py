@@ -102,6 +102,7 @@ def run(
             checkpoint=checkpoint,
             checkpoint_every=checkpoint_every,
             continue_from=continue_from,
+            continue_flag="continue_from",
             progress=report,
             say=lambda line: print(line, file=sys.stderr),
             # inside the run's signal handling: Ctrl-C while the dataset is built keeps a check-point

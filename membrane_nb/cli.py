@@ -64,6 +64,9 @@ class _Parser(argparse.ArgumentParser):
 
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="membrane-nb", description="Heterogeneous elastic membrane model of collective cell migration.")
+    from . import __version__
+
+    p.add_argument("--version", action="version", version=f"membrane-nb {__version__}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     r = sub.add_parser("run", help="run a scene and write one netCDF file")
     r.add_argument("scene", nargs="?", default="demo", help="built-in scene name or YAML path (default: demo)")
@@ -77,7 +80,7 @@ def _parser() -> argparse.ArgumentParser:
         help="override a scene key, e.g. --set run.dt=0.05 (repeatable)",
     )
     r.add_argument("--force", action="store_true", help="overwrite an existing output file")
-    r.add_argument("--progress", action="store_true", help="show a progress bar")
+    _add_progress(r)
     r.add_argument(
         "--checkpoint-every",
         type=_seconds,
@@ -129,7 +132,7 @@ def _parser() -> argparse.ArgumentParser:
     m.add_argument("--width", type=int, default=720, help="frame width in pixels, 320-1920 (default: 720)")
     m.add_argument("--fps", type=float, default=10.0, help="frames per second (default: 10)")
     m.add_argument("--no-arrows", action="store_true", help="no velocity arrows")
-    m.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_progress(m, "frames")
     m.add_argument("--force", action="store_true", help="overwrite an existing output file")
     b = sub.add_parser("bench", help="kernel throughput, and each path against LDM Euler (about a minute)")
     b.add_argument("--json", help="also write the results to this JSON file")
@@ -147,7 +150,7 @@ def _parser() -> argparse.ArgumentParser:
         help="netcdf (default): point files combined into DIR/sweep.nc; zarr: every point written into "
         "DIR/sweep.zarr by the process that ran it (pip install 'membrane_nb[zarr]')",
     )
-    w.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_progress(w, "points")
     w.add_argument(
         "--checkpoint-every",
         type=_seconds,
@@ -158,6 +161,26 @@ def _parser() -> argparse.ArgumentParser:
         "a rerun continues from them",
     )
     return p
+
+
+def _add_progress(p: argparse.ArgumentParser, over: str = "steps") -> None:
+    p.add_argument(
+        "--progress",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help=f"a progress bar over {over} on standard error, or none (default: a bar when standard error "
+        "is a terminal)",
+    )
+
+
+def _progress(args) -> bool:
+    """``--progress`` / ``--no-progress``, or, given neither, whether standard error is a terminal."""
+    if args.progress is not None:
+        return args.progress
+    try:
+        return sys.stderr.isatty()
+    except (AttributeError, ValueError):
+        return False
 
 
 def _rows(text: str) -> list[int]:
@@ -185,24 +208,40 @@ def _seconds(text: str) -> float | str:
 
 
 def _run(args) -> int:
+    from .files import check_output_file, claim_output
+
+    scene, out, inputs = _run_inputs(args)
+    check_output_file(out, force=True, inputs=inputs, what="-o")  # the path and its folder, before the claim
+    with claim_output(out):  # from here to the rename, no other process writes this output
+        return _run_claimed(args, scene, out, inputs)
+
+
+def _run_inputs(args):
+    from .scene import load_scene, parse_assignment, resolve_source
+
+    overrides = dict(parse_assignment(s) for s in args.sets)
+    source = resolve_source(args.scene)
+    scene = load_scene(args.scene, overrides)
+    out = args.output if args.output is not None else f"{scene.name}.nc"
+    return scene, out, [p for p in (source, args.continue_from) if p]
+
+
+def _run_claimed(args, scene, out: str, inputs: list) -> int:
     from .checkpoint import CheckpointError
     from .files import check_output_file, completed_since, completed_writes
     from .io import to_dataset, write_netcdf
     from .params import SceneError
     from .progress import bar
     from .restart import checkpoint_path, discard, execute
-    from .scene import load_scene, parse_assignment, require_observables, resolve_source
+    from .scene import require_observables
     from .stats import summary_lines
 
-    overrides = dict(parse_assignment(s) for s in args.sets)
-    source = resolve_source(args.scene)
-    scene = load_scene(args.scene, overrides)
-    out = args.output if args.output is not None else f"{scene.name}.nc"
-    inputs = [p for p in (source, args.continue_from) if p]
     ckpt = checkpoint_path(out)
     if ckpt.exists() and Path(out).is_file() and not args.force and _holds_scene(out, scene):
         discard(ckpt)  # left by a run of this scene killed after its output was complete
     check_output_file(out, force=args.force, inputs=inputs, what="-o")
+    if args.continue_from is not None and Path(args.continue_from).is_dir():
+        raise SceneError(f"--continue-from {args.continue_from}: is a folder; give a run's netCDF file")
     if args.continue_from is not None and not Path(args.continue_from).is_file():
         raise FileNotFoundError(f"--continue-from {args.continue_from}: no such file")
     require_observables(scene)
@@ -217,7 +256,7 @@ def _run(args) -> int:
 
     mark = completed_writes()
     try:
-        with bar(scene.name, enabled=args.progress) as report:
+        with bar(scene.name, enabled=_progress(args)) as report:
             try:
                 ds, path = execute(
                     scene,
@@ -269,7 +308,7 @@ def _sweep(args) -> int:
         out,
         workers=args.workers,
         scheduler=args.scheduler,
-        progress=not args.no_progress,
+        progress=_progress(args),
         force=args.force,
         checkpoint_every=args.checkpoint_every,
         fmt=args.format,
@@ -283,11 +322,18 @@ def _sweep(args) -> int:
 
 
 def _bench(args) -> int:
-    from .bench import machine, paths_suite, paths_table, quick_suite, table, write_json
-    from .files import check_output_file
+    from .files import check_output_file, claim_output
 
     if args.json is not None:
         check_output_file(args.json, force=True, what="--json")
+        with claim_output(args.json, what="--json"):
+            return _bench_claimed(args)
+    return _bench_claimed(args)
+
+
+def _bench_claimed(args) -> int:
+    from .bench import machine, paths_suite, paths_table, quick_suite, table, write_json
+
     m = machine()
     print(f"# {m['cpu']}, {m['threads']} threads; numba {m['numba']} ({m['parallelism']}); numpy {m['numpy']}")
     print("# N = 128, random kappa in [0.25, 0.75], dt = 0.05, one realization per thread; bond-updates/s")
@@ -326,7 +372,7 @@ def _movie(args) -> int:
         width=args.width,
         fps=args.fps,
         arrows=not args.no_arrows,
-        progress=not args.no_progress,
+        progress=_progress(args),
         force=args.force,
     )
     print(f"wrote {path} ({frames} frames)")
@@ -364,8 +410,44 @@ def _kept(exc: BaseException) -> str:
     return f"; {written} had been written completely before" if written else "; nothing was written"
 
 
+class _PipeSafe:
+    """Standard output that a closed pipe (``membrane-nb run ... | head``) does not turn into an error.
+
+    Once the reader has gone, what is printed goes nowhere (the descriptor is pointed at the null
+    device, so that the interpreter's own flush at exit does not fail either); the command goes
+    on, and its exit status says how the work ended.
+    """
+
+    def __init__(self, stream) -> None:
+        self._stream = stream
+
+    def _gone(self) -> None:
+        with contextlib.suppress(OSError, ValueError):
+            null = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(null, self._stream.fileno())
+            os.close(null)
+
+    def write(self, text: str) -> int:
+        try:
+            return self._stream.write(text)
+        except BrokenPipeError:
+            self._gone()
+            return len(text)
+
+    def flush(self) -> None:
+        try:
+            self._stream.flush()
+        except BrokenPipeError:
+            self._gone()
+
+    def __getattr__(self, name: str):
+        return getattr(self._stream, name)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``membrane-nb`` and ``python -m membrane_nb``; returns the exit status."""
+    if argv is None and not isinstance(sys.stdout, _PipeSafe) and sys.stdout is not None:
+        sys.stdout = _PipeSafe(sys.stdout)
     args = _parser().parse_args(argv)
     commands = {"run": _run, "sweep": _sweep, "bench": _bench, "figures": _figures, "movie": _movie}
     try:

@@ -118,7 +118,8 @@ def _step_kernel(state: State, nsteps: int, clock: Clock | None) -> None:
         s = int(state.status[i])
         raise DivergenceError(
             f"realization {int(state.realizations[i])} diverged (non-finite or runaway displacement) "
-            f"at step {s}, t = {(s + 1) * state.scene.run.dt:g}; reduce run.dt "
+            f"in step {s + 1}, from t = {s * state.scene.run.dt:g} to {(s + 1) * state.scene.run.dt:g}; "
+            "the same scene and seed diverge there again: reduce run.dt "
             f"(stability bound c0/(4 kappa_max) = {state.scene.model.dt_bound:g})"
         )
 
@@ -219,10 +220,9 @@ def check_period_two(state: State, before: np.ndarray, after: np.ndarray) -> Non
     flagged = np.nonzero(ratio > PERIOD_TWO_RATIO)[0]
     if flagged.size:
         i = int(flagged[0])
-        s = state.step - 1
         raise InstabilityError(
             f"realization {int(state.realizations[i])}: period-2 oscillation of the first rows "
-            f"(D/S = {ratio[i]:.3g}) at step {s}, t = {state.time:g}; run.dt = "
+            f"(D/S = {ratio[i]:.3g}) seen after step {state.step}, at t = {state.time:g}; run.dt = "
             f"{state.scene.run.dt:g} is above the stable step of the stretched lattice "
             f"(bound c0/(4 kappa_max) = {state.scene.model.dt_bound:g})"
         )

@@ -19,6 +19,8 @@ import contextlib
 import errno
 import os
 import signal
+import stat
+import sys
 import tempfile
 from collections.abc import Iterable, Iterator
 from pathlib import Path
@@ -33,6 +35,14 @@ class WriteError(OSError):
 
 class OutputPathError(ValueError):
     """An output path that cannot be used: empty, not valid UTF-8, or naming a folder where a file is meant."""
+
+
+class OutputBusyError(FileExistsError):
+    """Another process is writing the same output (it holds :func:`claim_output` on it)."""
+
+
+class NotRegularFileError(FileExistsError):
+    """An output path that names something the package never replaces: a symlink, device, FIFO or socket."""
 
 
 # the signals the package turns into interruptions (cli), holds while blocks of kernel work run
@@ -118,6 +128,46 @@ def partial_prefix(path: Path) -> str:
     return f".{path.name}."
 
 
+_KINDS = (
+    (stat.S_ISLNK, "a symbolic link"),
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+    (stat.S_ISFIFO, "a FIFO (named pipe)"),
+    (stat.S_ISSOCK, "a socket"),
+)
+
+
+def refuse_non_regular(path: str | Path, what: str = "output") -> None:
+    """Raise unless ``path`` is absent or a regular file: the only thing an output may replace.
+
+    A symbolic link is refused, not followed (a write would replace the link by a file and
+    leave its target as it was): give the target's own path instead. Folders are refused by
+    the callers with their own message.
+
+    Raises
+    ------
+    NotRegularFileError
+        ``path`` is a symbolic link, a device, a FIFO or a socket.
+    """
+    try:
+        mode = os.lstat(path).st_mode
+    except (FileNotFoundError, NotADirectoryError):
+        return
+    except OSError:
+        return  # unreadable: the write itself will say why
+    for test, kind in _KINDS:
+        if test(mode):
+            if kind == "a symbolic link":
+                target = os.readlink(path)
+                raise NotRegularFileError(
+                    f"{what} {path}: is a symbolic link (to {target}); outputs never replace or follow links, "
+                    "give the file's own path or another name"
+                )
+            raise NotRegularFileError(
+                f"{what} {path}: is {kind}, not a regular file; --force replaces only a regular file, give another name"
+            )
+
+
 @contextlib.contextmanager
 def atomic_write(path: str | Path, keep_suffix: bool = False) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; rename it to ``path`` when the block succeeds.
@@ -129,7 +179,8 @@ def atomic_write(path: str | Path, keep_suffix: bool = False) -> Iterator[Path]:
     the command line's signal handlers raise during the block is held until
     the block ends (then the file is removed, not renamed); one raised during
     the rename is held until the rename is done, and carries the attribute
-    ``written`` (the complete file's path). A ``RuntimeError`` of
+    ``written`` (the complete file's path). ``path`` must be absent or a regular file
+    (:func:`refuse_non_regular`), checked before the write and again before the rename. A ``RuntimeError`` of
     the netCDF or HDF5 library (what a full disk raises there) becomes a
     :class:`WriteError`.
 
@@ -142,9 +193,13 @@ def atomic_write(path: str | Path, keep_suffix: bool = False) -> Iterator[Path]:
         writers that choose the format by the file name.
     """
     path = Path(path)
+    refuse_non_regular(path)
     folder = path.parent
     suffix = ".part" + (path.suffix if keep_suffix else "")
-    fd, name = tempfile.mkstemp(prefix=partial_prefix(path), suffix=suffix, dir=folder)
+    try:
+        fd, name = tempfile.mkstemp(prefix=partial_prefix(path), suffix=suffix, dir=folder)
+    except OSError as exc:  # the hidden temporary name means nothing to the user: name the output
+        raise WriteError(exc.errno, f"cannot create a file in folder {folder} ({exc.strerror})", str(path)) from None
     os.close(fd)
     tmp = Path(name)
     renamed = False
@@ -156,6 +211,7 @@ def atomic_write(path: str | Path, keep_suffix: bool = False) -> Iterator[Path]:
         global _writing
         _writing += 1
         try:
+            refuse_non_regular(path)  # again: something may have been put there while the file was written
             os.replace(tmp, path)
             renamed = True
             _completed.append(path)
@@ -221,6 +277,8 @@ def check_output_file(
     FileExistsError
         ``path`` is one of ``inputs`` (whatever ``force`` says), or exists and
         ``force`` is false.
+    NotRegularFileError
+        ``path`` is a symbolic link, device, FIFO or socket (whatever ``force`` says).
     OutputPathError
         ``path`` is empty, not valid UTF-8 or ends with a separator.
     IsADirectoryError
@@ -236,6 +294,7 @@ def check_output_file(
         raise OutputPathError(f"{what} {text}: names a folder; give a file name such as {text}{example}")
     path = Path(text)
     _refuse_inputs(path, inputs, what)
+    refuse_non_regular(path, what)
     if path.is_dir():
         raise IsADirectoryError(f"{what} {path}: is a folder; give a file name such as {path / example}")
     if path.exists() and not force:
@@ -300,3 +359,90 @@ def file_lock(path: str | Path, *, blocking: bool = True) -> Iterator[bool]:
             fcntl.flock(fd, fcntl.LOCK_UN)
     finally:
         os.close(fd)
+
+
+def lock_path(path: str | Path) -> Path:
+    """The lock file of the output ``path``: ``.NAME.lock`` beside it (see :func:`claim_output`).
+
+    For an output folder whose parents are still to be created (``figures -o a/b/figs``), the
+    lock file is in the nearest folder that exists, named after the rest of the path
+    (``.b%figs.lock`` in ``a``).
+    """
+    path = Path(path).absolute()
+    parent, rest = path.parent, [path.name]
+    while not parent.is_dir() and parent != parent.parent:
+        rest.insert(0, parent.name)
+        parent = parent.parent
+    return parent / f".{'%'.join(rest)}.lock"
+
+
+def _holder(fd: int) -> str:
+    """What the lock file open as ``fd`` says of the process that holds it."""
+    try:
+        text = os.pread(fd, 200, 0).decode("utf-8", "replace").strip()
+    except OSError:
+        text = ""
+    pid, _, command = text.partition(" ")
+    if not pid.isdigit():
+        return "another process"
+    return f"process {pid}" + (f" ({command[:80]})" if command else "")
+
+
+@contextlib.contextmanager
+def claim_output(path: str | Path, what: str = "-o") -> Iterator[Path]:
+    """Hold the output ``path`` for this process while the block runs, or refuse at once.
+
+    An exclusive, non-blocking ``flock`` on :func:`lock_path` (created in the output's folder,
+    which must exist) is taken before anything is computed and kept until after the output
+    has been renamed into place, so that a second run into the same output, with ``--force``
+    or without, is refused at once instead of computing everything and then losing its result
+    or the first one's. The lock file holds the holder's process id and command; it is removed
+    by its holder at the end (a killed holder leaves it, harmless: the lock went with the
+    process, and the next claim takes and removes it).
+
+    Raises
+    ------
+    OutputBusyError
+        Another process holds the claim; the message names it.
+    OutputPathError
+        No file can be created in the output's folder.
+    """
+    import fcntl
+
+    path = Path(path)
+    lock = lock_path(path)
+    while True:
+        try:
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666 & ~current_umask())
+        except OSError as exc:
+            raise OutputPathError(
+                f"{what} {path}: cannot create files in folder {lock.parent} ({exc.strerror or exc})"
+            ) from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = _holder(fd)
+            os.close(fd)
+            raise OutputBusyError(
+                f"{what} {path}: {holder} is writing it; wait for it to end or give another name"
+            ) from None
+        try:  # the holder before us may have removed the file after we opened it: take the one in place
+            same = os.path.samestat(os.fstat(fd), os.stat(lock))
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)
+    try:
+        command = " ".join(os.path.basename(a) if i == 0 else a for i, a in enumerate(sys.argv[:3]))
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()} {_printable(command)}\n".encode("utf-8", "replace"), 0)
+        yield path
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(lock)
+        os.close(fd)  # closing releases the lock, after the unlink: a waiter then sees the name gone
+
+
+def _printable(text: str) -> str:
+    return "".join(c if c.isprintable() else "?" for c in text)

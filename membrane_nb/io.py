@@ -95,6 +95,7 @@ def _attributes(result: RunResult, include_timing: bool) -> dict:
             if o.velocity == "drift"
             else f"piv: V = (R(t) - R(t - tau)) / tau, tau = {o.piv_interval:g}"
         ),
+        "units_system": "model",
         "units_note": obs.MODEL_UNITS_NOTE,
         "model_units_scales": obs.MODEL_UNITS_SCALES,
         "noise_tails": "normals by Box-Muller from 32-bit uniforms: |Z| <= 6.66",
@@ -194,8 +195,28 @@ def write_netcdf(ds: xr.Dataset, path: str | Path, *, force: bool = True, classi
     return path
 
 
+def load_file(path: str | Path) -> xr.Dataset:
+    """Any netCDF file, loaded into memory and closed, without a check of what it holds."""
+    with xr.open_dataset(path, engine="netcdf4") as ds:
+        return ds.load()
+
+
 def open_run(path: str | Path) -> xr.Dataset:
     """Open a run's netCDF file (loads it into memory and closes the file).
+
+    The file must be a run (or a sweep's point file) written by the package: a file without
+    the ``scene_yaml`` attribute, or a sweep's combined ``sweep.nc`` (which
+    :func:`membrane_nb.sweep.open_sweep` opens), is a one-line error. The values are returned as
+    stored: a copy written from :func:`~membrane_nb.units.to_physical` stays in physical units
+    (:func:`~membrane_nb.units.units_system` says which, :func:`~membrane_nb.units.to_model`
+    converts back).
+
+    Raises
+    ------
+    SceneError
+        ``path`` is not a run file of the package.
+    OSError, ValueError
+        ``path`` cannot be read as netCDF.
 
     Examples
     --------
@@ -210,5 +231,13 @@ def open_run(path: str | Path) -> xr.Dataset:
     >>> bool((again.order_parameter == ds.order_parameter).all())
     True
     """
-    with xr.open_dataset(path, engine="netcdf4") as ds:
-        return ds.load()
+    from .params import SceneError
+
+    if Path(path).is_dir():
+        raise SceneError(f"{path}: is a folder, not a run file (a sweep.zarr opens with membrane_nb.sweep.open_sweep)")
+    ds = load_file(path)
+    if "sweep_name" in ds.attrs or "sweep_groups" in ds.attrs:
+        raise SceneError(f"{path}: is a sweep's combined file, not a run; open it with membrane_nb.sweep.open_sweep")
+    if "scene_yaml" not in ds.attrs:
+        raise SceneError(f"{path}: is not a run file of membrane_nb (no scene_yaml attribute)")
+    return ds

@@ -22,7 +22,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from . import __version__
 from . import observables as obs
@@ -31,6 +30,7 @@ from .dynamics import host_changed
 from .engine import Ensemble, RunResult
 from .files import check_output_file
 from .params import Scene, SceneError
+from .units import require_model_units
 
 __all__ = [
     "CheckpointError",
@@ -86,17 +86,16 @@ def resume(ens: Ensemble, path: str | Path, tidy: bool = True) -> bool:
     return True
 
 
-def _stored_scene(ds, path: Path) -> Scene:
-    from .scene import load_scene
+def _stored_scene(ds, path: Path, flag: str = "--continue-from") -> Scene:
+    from .scene import load_scene, parse_yaml
 
     text = ds.attrs.get("scene_yaml")
     if not text:
-        raise SceneError(f"--continue-from {path}: not a run file of membrane_nb (no scene_yaml attribute)")
-    raw = yaml.safe_load(text)
+        raise SceneError(f"{flag} {path}: not a run file of membrane_nb (no scene_yaml attribute)")
     try:
-        scene = load_scene(raw)
+        scene = load_scene(parse_yaml(text))  # bounded: the file may come from anywhere
     except SceneError as exc:
-        raise SceneError(f"--continue-from {path}: its stored scene is not valid here ({exc})") from None
+        raise SceneError(f"{flag} {path}: its stored scene is not valid here ({exc})") from None
     return dataclasses.replace(scene, name=str(ds.attrs.get("scene_name", scene.name)))
 
 
@@ -190,12 +189,15 @@ def check_continuation(first: Scene, later: Scene, where: str = "the earlier run
     return end
 
 
-def continue_from_file(ens: Ensemble, path: str | Path) -> None:
+def continue_from_file(ens: Ensemble, path: str | Path, flag: str = "--continue-from") -> None:
     """Start ``ens`` from the final state of the run file ``path`` and copy its observations.
 
     The file must hold ``final_displacement`` and ``final_step`` (``observe.final_state: true``)
-    and come from this package version; ``ens.scene`` must pass :func:`check_continuation`
-    against the scene the file stores.
+    and come from this package version, in model units (a file written from
+    :func:`~membrane_nb.units.to_physical` is refused: its round trip back to model units is not
+    bit for bit); ``ens.scene`` must pass :func:`check_continuation` against the scene the file
+    stores. ``flag`` names the file's source in the messages: ``--continue-from`` on the command
+    line, ``continue_from`` from Python.
 
     Raises
     ------
@@ -207,26 +209,29 @@ def continue_from_file(ens: Ensemble, path: str | Path) -> None:
     path = Path(path)
     try:
         ds = open_run(path)
+    except SceneError as exc:
+        raise SceneError(f"{flag} {exc}") from None
     except (OSError, ValueError, RuntimeError) as exc:
-        raise SceneError(f"--continue-from {path}: cannot be read as a run file ({exc})") from None
+        raise SceneError(f"{flag} {path}: cannot be read as a run file ({exc})") from None
+    require_model_units(
+        ds, f"{flag} {path}", "continue from the model-units file the run wrote (a continuation is bit for bit)"
+    )
     version = ds.attrs.get("membrane_nb_version")
     if version != __version__:
         raise SceneError(
-            f"--continue-from {path}: written by membrane_nb {version}, this is {__version__}; "
+            f"{flag} {path}: written by membrane_nb {version}, this is {__version__}; "
             "a continuation is bit-for-bit only within one version"
         )
     if "final_displacement" not in ds or "final_step" not in ds:
-        raise SceneError(
-            f"--continue-from {path}: holds no final state; run it with observe.final_state: true to continue it"
-        )
-    first = _stored_scene(ds, path)
+        raise SceneError(f"{flag} {path}: holds no final state; run it with observe.final_state: true to continue it")
+    first = _stored_scene(ds, path, flag)
     end = check_continuation(first, ens.scene, where=str(path))
     state, observer = ens.state, ens.observer
     u = ds["final_displacement"].values
     if u.dtype != state.u.dtype or u.shape != (state.u.shape[0], state.u[0, 0].size, 2):
-        raise SceneError(f"--continue-from {path}: its final state {u.dtype} {u.shape} does not match this run's")
+        raise SceneError(f"{flag} {path}: its final state {u.dtype} {u.shape} does not match this run's")
     if int(ds["final_step"].values) != end:
-        raise SceneError(f"--continue-from {path}: its final state is at step {int(ds['final_step'])}, not {end}")
+        raise SceneError(f"{flag} {path}: its final state is at step {int(ds['final_step'])}, not {end}")
     state.u[...] = u.transpose(0, 2, 1).reshape(state.u.shape)
     state.step = end
     state.status[...] = -1
@@ -265,6 +270,7 @@ def execute(
     finish: Callable[[RunResult], Any] | None = None,
     finished_note: str | None = None,
     tidy: bool = True,
+    continue_flag: str = "--continue-from",
 ) -> Any:
     """Run ``scene`` to its end: resumed, check-pointed or continued as asked.
 
@@ -297,6 +303,9 @@ def execute(
     tidy : bool
         Remove the temporary files of a killed check-point write before resuming (see
         :func:`discard`).
+    continue_flag : str
+        How messages about ``continue_from`` name it (``--continue-from``, or ``continue_from``
+        for a caller in Python).
 
     Returns
     -------
@@ -327,7 +336,7 @@ def execute(
                 f"resuming from t = {ens.time:g} (step {ens.step} of {scene.run.n_steps}) with check-point {checkpoint}"
             )
     elif continue_from is not None:
-        continue_from_file(ens, continue_from)
+        continue_from_file(ens, continue_from, continue_flag)
         if say is not None:
             say(f"continuing {continue_from} from t = {ens.time:g} to t_end = {scene.run.t_end:g}")
     if checkpoint_every is None:

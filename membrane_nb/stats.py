@@ -4,15 +4,18 @@ Error bars over realizations are jackknife standard errors: the statistic is com
 each realization left out, and SE = sqrt((R - 1) / R * sum_i (theta_i - mean theta)^2). For a mean
 this is the usual standard error of the realization means; for a standard deviation, a kurtosis or
 a fitted exponent it is the spread the realizations themselves give, with no model of the noise.
+
+Every function here computes in model units: a dataset written from
+:func:`membrane_nb.units.to_physical` is converted back first (:func:`membrane_nb.units.to_model`),
+so that the results are the same, with the same ``model_units``, whichever copy is given.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import xarray as xr
-import yaml
 
-from .units import convert
+from .units import convert, to_model
 
 R_DIM = "realization"
 
@@ -138,6 +141,7 @@ def traction_moments(
     >>> m.excess_kurtosis.dims, m["std"].attrs["model_units"]  # CF units "1": values in model units
     (('t_traction', 'layer', 'component'), 'f0')
     """
+    ds = to_model(ds)  # a physical-units copy is read back in model units
     t = ds["traction"]
     mean = t.mean(over)
     d = t - mean
@@ -204,6 +208,7 @@ def fit_order_parameter(ds: xr.Dataset, errors: bool = False) -> xr.Dataset:
     >>> sorted(fit.data_vars), fit.exponent.attrs["long_name"]
     (['exponent', 'prefactor', 'sqrt_slope'], 'b in Phi = A t^b')
     """
+    ds = to_model(ds)  # a physical-units copy is read back in model units
     tdim = "t_order_parameter"
     Phi = ds["order_parameter"]
     t = Phi[tdim].values
@@ -259,6 +264,7 @@ def cvv_zero_crossing(ds: xr.Dataset) -> xr.DataArray:
     >>> float(cvv_zero_crossing(xr.Dataset({"velocity_correlation": c})))
     1.5
     """
+    ds = to_model(ds)  # a physical-units copy is read back in model units
     c = ds["velocity_correlation"]
     lag = c["lag"].values.astype(np.float64)
 
@@ -354,9 +360,8 @@ def cell_quantity(ds: xr.Dataset, name: str) -> xr.DataArray:
     """
     if name not in CELL_QUANTITIES:
         raise ValueError(f"cell quantity must be one of {', '.join(CELL_QUANTITIES)}, got {name!r}")
+    ds = to_model(ds)  # a physical-units copy is read back in model units
     v = ds["velocity"]
-    if "converted_from_model_units" in v.attrs:
-        raise ValueError("cell quantities need velocities in model units (this dataset went through to_physical)")
     vx, vy = v.sel(component="x", drop=True), v.sel(component="y", drop=True)
     speed = np.hypot(vx, vy)
     if name == "speed":
@@ -371,9 +376,9 @@ def cell_quantity(ds: xr.Dataset, name: str) -> xr.DataArray:
                 f"cell quantity {name} needs the drift velocity (observe.velocity: drift); this run has "
                 f"{ds.attrs['velocity_definition'].split(':')[0]} velocities, which include the noise"
             )
-        from .scene import load_scene
+        from .scene import load_scene, parse_yaml
 
-        m = load_scene(yaml.safe_load(ds.attrs["scene_yaml"])).model
+        m = load_scene(parse_yaml(ds.attrs["scene_yaml"])).model
         row = np.arange(ds.sizes["cell"]) // m.N
         drive = np.exp(-row / m.xi) if m.drive == "pm" else (row == 0).astype(np.float64)
         force_x = xr.DataArray(-m.F0 * drive, dims="cell")
@@ -385,6 +390,9 @@ def cell_quantity(ds: xr.Dataset, name: str) -> xr.DataArray:
 
 def summary_lines(ds: xr.Dataset) -> list[str]:
     """A few human-readable lines about a run dataset (physical units in brackets, see ``units``)."""
+    ds = to_model(ds)  # a physical-units copy is read back in model units
+    if "point_key" in ds.variables and ds["point_key"].ndim:  # a sweep's point file: its grid dims have length 1
+        ds = ds.squeeze(list(ds["point_key"].dims), drop=False)
     lines = []
     R = ds.sizes.get("realization", 0)
     plural = "" if R == 1 else "s"

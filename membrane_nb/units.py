@@ -10,11 +10,20 @@ attribute ``units = "1"`` and ``model_units`` naming its scale ("a0", "a0/t0", .
 ``units`` are UDUNITS strings (um, h, um/h, N, Pa, N/m, N s/m, N^2 s), so that CF tools read
 them correctly. Files written before the ``model_units`` attribute (model units in ``units``)
 are converted too.
+
+One rule for every reader of the package: a dataset says which units it is in (the global
+attribute ``units_system``, ``"model"`` or ``"physical"``; :func:`units_system` also recognises
+physical files written before that attribute), and each reader either converts a physical
+dataset back with :func:`to_model` (figures, movies, :mod:`membrane_nb.stats`) or refuses it in
+one line naming ``to_physical`` (:func:`require_model_units`: ``--continue-from``, check-points,
+a sweep's point files), where a round trip that is not bit for bit would break a guarantee.
 """
 
 from __future__ import annotations
 
 import xarray as xr
+
+from .params import SceneError
 
 A0_UM = 20.0  # um
 T0_S = 36.0  # s
@@ -31,6 +40,13 @@ CONVERSIONS: dict[str, tuple[float, str]] = {
     "f0^2 t0": (F0_N**2 * T0_S, "N^2 s"),
 }
 TRACTION_PA = F0_N / (A0_UM * 1e-6) ** 2  # f0 over a0^2 in Pa (5000)
+
+UNITS_SYSTEM = "units_system"  # global attribute: "model" or "physical"
+MODEL, PHYSICAL = "model", "physical"
+
+
+class UnitsError(SceneError):
+    """A dataset in physical units given to a reader that needs model units (one line, exit status 2)."""
 
 
 def convert(value: float, units: str, *, traction: bool = False) -> tuple[float, str]:
@@ -112,6 +128,7 @@ def to_physical(ds: xr.Dataset) -> xr.Dataset:
             out = out.assign_coords({name: (var.dims, var.values * factor, attrs)})
         else:
             out[name] = (var.dims, var.values * factor, attrs)
+    out.attrs[UNITS_SYSTEM] = PHYSICAL
     out.attrs["physical_units"] = (
         f"a0 = {A0_UM:g} um, t0 = {T0_S:g} s, f0 = {F0_N:g} N; traction over a0^2 (1 f0 = {TRACTION_PA:g} Pa)"
     )
@@ -121,3 +138,108 @@ def to_physical(ds: xr.Dataset) -> xr.Dataset:
             "membrane_nb.units.to_physical; converted_from_model_units names each variable's model unit"
         )
     return out
+
+
+def _nodes(data):
+    """The datasets of ``data``: itself, or every node of a tree."""
+    if isinstance(data, xr.DataTree):
+        return [node.dataset for node in data.subtree]
+    return [data]
+
+
+def units_system(data: xr.Dataset | xr.DataTree) -> str:
+    """``"physical"`` for a dataset (or tree) that went through :func:`to_physical`, else ``"model"``.
+
+    Read from the global attribute ``units_system``; a file written before that attribute is
+    physical when it has ``physical_units`` or a variable with ``converted_from_model_units``.
+
+    Examples
+    --------
+    >>> import membrane_nb
+    >>> ds = membrane_nb.run("demo", N=8, realizations=2)
+    >>> units_system(ds), units_system(to_physical(ds))
+    ('model', 'physical')
+    """
+    for ds in _nodes(data):
+        if ds.attrs.get(UNITS_SYSTEM) == PHYSICAL or "physical_units" in ds.attrs:
+            return PHYSICAL
+        if any("converted_from_model_units" in v.attrs for v in ds.variables.values()):
+            return PHYSICAL
+    return MODEL
+
+
+def require_model_units(data: xr.Dataset | xr.DataTree, what: str, hint: str = "") -> None:
+    """Refuse a physical-units dataset in one line: ``WHAT: is in physical units ...``.
+
+    Raises
+    ------
+    UnitsError
+        ``data`` went through :func:`to_physical`; the message names it and ``hint``.
+    """
+    if units_system(data) == PHYSICAL:
+        raise UnitsError(
+            f"{what}: is in physical units (written from membrane_nb.units.to_physical), "
+            f"which this reader does not take{'; ' + hint if hint else ''}"
+        )
+
+
+def _factor(name: str, mu: str, phys: str) -> float:
+    """The factor :func:`to_physical` multiplied by to turn model unit ``mu`` into ``phys``."""
+    if mu == "f0" and phys == "Pa":
+        return TRACTION_PA
+    factor, unit = convert(1.0, mu)
+    if unit != phys:
+        raise UnitsError(f"{name}: units {phys!r} are not what to_physical makes of {mu!r} ({unit!r})")
+    return factor
+
+
+def _dataset_to_model(ds: xr.Dataset) -> xr.Dataset:
+    out = ds.copy()
+    for name in list(out.variables):
+        var = out[name]
+        mu = var.attrs.get("converted_from_model_units")
+        if mu is None:
+            continue
+        factor = _factor(str(name), mu, var.attrs.get("units", ""))
+        attrs = {k: v for k, v in var.attrs.items() if k != "converted_from_model_units"}
+        attrs.update(units="1", model_units=mu)
+        values = var.values / factor
+        if name in out.coords:
+            out = out.assign_coords({name: (var.dims, values, attrs)})
+        else:
+            out[name] = (var.dims, values, attrs)
+        out[name].encoding = var.encoding
+    if out.attrs.get(UNITS_SYSTEM) == PHYSICAL or "physical_units" in out.attrs:
+        from .observables import MODEL_UNITS_NOTE
+
+        out.attrs.pop("physical_units", None)
+        out.attrs[UNITS_SYSTEM] = MODEL
+        if "units_note" in out.attrs:
+            out.attrs["units_note"] = MODEL_UNITS_NOTE
+    return out
+
+
+def to_model(data: xr.Dataset | xr.DataTree) -> xr.Dataset | xr.DataTree:
+    """The inverse of :func:`to_physical`: a copy in model units (a model-units input is returned as is).
+
+    Every variable with ``converted_from_model_units`` is divided by the factor that
+    :func:`to_physical` multiplied it by, and gets back ``units = "1"`` and its ``model_units``.
+    The round trip agrees with the original to the last bit or two (a product and a quotient
+    are each rounded), which is why readers that promise bit-for-bit results refuse physical
+    files instead (:func:`require_model_units`).
+
+    Examples
+    --------
+    >>> import numpy as np, membrane_nb
+    >>> ds = membrane_nb.run("demo", N=8, realizations=2)
+    >>> back = to_model(to_physical(ds))
+    >>> units_system(back), back.row_velocity.attrs["model_units"]
+    ('model', 'a0/t0')
+    >>> bool(np.allclose(back.row_velocity, ds.row_velocity, rtol=1e-15, atol=0))
+    True
+    """
+    if units_system(data) == MODEL:
+        return data
+    if isinstance(data, xr.DataTree):
+        return data.map_over_datasets(_dataset_to_model)
+    return _dataset_to_model(data)

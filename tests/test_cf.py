@@ -18,8 +18,9 @@ import xarray as xr
 
 import membrane_nb
 from membrane_nb import observables as obs
-from membrane_nb.io import open_run, write_netcdf
+from membrane_nb.io import load_file, open_run, write_netcdf
 from membrane_nb.params import ModelParams
+from membrane_nb.sweep import open_sweep
 from membrane_nb.units import A0_UM, CONVERSIONS, F0_N, T0_S, to_physical
 
 # The checker reads the standard name, area type and region tables from cfconventions.org unless
@@ -222,7 +223,7 @@ def test_to_physical_gives_udunits_strings_of_the_right_dimension_and_size(cf, r
     cfunits, _ = cf
     seen = set()
     for path in (run_file[1], sweep_file[2]):
-        ds = open_run(path)
+        ds = load_file(path)  # a run file and a sweep.nc
         ph = to_physical(ds)
         for name in ph.variables:
             attrs = ph[name].attrs
@@ -251,7 +252,7 @@ def test_sweep_records_dt_and_integrator_per_point(sweep_file):
     from membrane_nb.sweep.grid import points
 
     cfg, out, path = sweep_file
-    ds = open_run(path)
+    ds = open_sweep(path)
     assert "dt" not in ds.attrs and "integrator" not in ds.attrs  # they are not the same for every point
     gdims = tuple(ds.attrs["grid_dims"].split())
     assert ds["dt"].dims == gdims and ds["integrator"].dims == gdims and ds["dt_auto"].dims == gdims

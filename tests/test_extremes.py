@@ -52,7 +52,7 @@ def test_dt_above_the_bound_is_refused_then_detected_with_the_override():
     with pytest.raises(SceneError, match="exceeds the stability bound c0/\\(4 kappa_max\\) = 2.5"):
         tiny_scene(**over)
     sc = tiny_scene(**over, **{"run.allow_unstable_dt": True})
-    with pytest.raises(InstabilityError, match=r"period-2 oscillation .* at step \d+, t = "):
+    with pytest.raises(InstabilityError, match=r"period-2 oscillation .* after step \d+, at t = "):
         Ensemble(sc).advance(400)
     # far above: the displacement runs away and is reported as a divergence
     far = tiny_scene(**{**over, "run.dt": 12.5, "run.t_end": 5000.0, "run.allow_unstable_dt": True})

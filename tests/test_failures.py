@@ -84,5 +84,5 @@ def test_divergence_on_the_command_line_writes_nothing(tmp_path, capsys):
     )
     err = capsys.readouterr().err
     assert code == 3
-    assert "at step" in err and "nothing was written" in err and len(err.strip().splitlines()) == 1
+    assert "in step" in err and "nothing was written" in err and len(err.strip().splitlines()) == 1
     assert not out.exists()

@@ -1,6 +1,7 @@
 """Observables against direct loops, and the dataset against the registry."""
 
 import dataclasses
+import re
 
 import numpy as np
 import pytest
@@ -156,8 +157,13 @@ def test_piv_velocity_approaches_drift_velocity_in_the_noise_free_bulk():
 
 def test_divergence_is_reported_with_realization_step_and_time():
     sc = tiny_scene(**{"run.dt": 8.0, "run.allow_unstable_dt": True, "run.t_end": 800.0, "model.kappa": 1.0})
-    with pytest.raises(DivergenceError, match=r"realization \d+ diverged .* at step \d+, t = "):
+    with pytest.raises(DivergenceError, match=r"realization \d+ diverged .* in step \d+, from t = ") as info:
         Ensemble(sc).run()
+    # step n (counted from 1) goes from t = (n - 1) dt to n dt; the message says both ends
+    m = re.search(r"in step (\d+), from t = (\S+) to (\S+);", str(info.value))
+    n, t_from, t_to = int(m[1]), float(m[2]), float(m[3].rstrip(";"))
+    assert (t_from, t_to) == ((n - 1) * 8.0, n * 8.0)
+    assert "diverge there again" in str(info.value)  # no advice to rerun a deterministic divergence
 
 
 def test_observable_reference_is_generated_from_the_registry():

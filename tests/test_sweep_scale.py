@@ -375,7 +375,7 @@ def test_a_diverging_point_does_not_stop_the_others_and_the_bar_counts_it(tmp_pa
         **{"run.dt": 12.5, "run.t_end": 2500.0, "run.allow_unstable_dt": True, "model.sigma": 0.0},
         observe={"order_parameter": {"times": [2500.0]}},
     )
-    code = main(["sweep", str(sweep), "-o", str(tmp_path / "out")])
+    code = main(["sweep", str(sweep), "-o", str(tmp_path / "out"), "--progress"])  # a bar into a pipe too
     err = capsys.readouterr().err
     assert code == 3
     last = err.strip().splitlines()[-1]

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import xarray as xr
 
-from ..files import check_output_folder
+from ..files import check_output_folder, claim_output
 from ..params import SceneError
 from .common import parse_selection, plt_, save_all
 
@@ -29,10 +29,14 @@ def _is_zarr(path: Path) -> bool:
 def open_input(path: Path) -> tuple[str, xr.Dataset | xr.DataTree]:
     """Open what ``membrane-nb figures`` is given: ``("run" | "sweep" | "tree", dataset)``.
 
-    Anything else is a one-line :class:`SceneError` that says what would do.
+    A dataset in physical units (written from :func:`~membrane_nb.units.to_physical`) is
+    converted back to model units (:func:`~membrane_nb.units.to_model`), so that figures and
+    movies read every file the same way. Anything else is a one-line :class:`SceneError` that
+    says what would do.
     """
-    from ..io import open_run
+    from ..io import load_file
     from ..sweep import open_sweep
+    from ..units import to_model
 
     if path.is_dir() and not _is_zarr(path):
         inside = [n for n in ("sweep.nc", "sweep.zarr") if (path / n).exists()]
@@ -41,16 +45,17 @@ def open_input(path: Path) -> tuple[str, xr.Dataset | xr.DataTree]:
     if not path.exists():
         raise SceneError(f"{path}: no such file")
     try:
-        ds = open_sweep(path) if _is_zarr(path) else open_run(path)
+        ds = open_sweep(path) if _is_zarr(path) else load_file(path)
     except (OSError, ValueError, RuntimeError, KeyError) as exc:
         what = "Zarr" if _is_zarr(path) else "netCDF"
         raise SceneError(f"{path}: cannot be read as {what} ({str(exc).splitlines()[0][:80]})") from None
+    ds = to_model(ds)  # a copy written from units.to_physical is drawn in model units, as any other
     attrs = ds.attrs
     if isinstance(ds, xr.DataTree):  # open_sweep's answer for a sweep over N
         return "tree", ds
     if "sweep_groups" in attrs:  # the same tree in netCDF, opened as a run: open_sweep opens the groups
         ds.close()
-        return "tree", open_sweep(path)
+        return "tree", to_model(open_sweep(path))
     if "sweep_name" in attrs:
         return "sweep", ds
     if "scene_yaml" not in attrs:
@@ -94,9 +99,15 @@ def draw(
         is created then, not even ``out_dir``.
     FileExistsError
         ``out_dir`` is ``path`` itself or an existing file.
+    OutputBusyError
+        Another process is drawing into ``out_dir`` (:func:`~membrane_nb.files.claim_output`).
     """
     check_output_folder(out_dir, inputs=[path], what="-o")  # before Path(): Path("") would be "."
-    path, out_dir = Path(path), Path(out_dir)
+    with claim_output(out_dir):  # one process at a time draws into a folder
+        return _draw(Path(path), Path(out_dir), select, rows, notes)
+
+
+def _draw(path: Path, out_dir: Path, select, rows, notes) -> list[Path]:
     selection = parse_selection(select)
     kind, data = open_input(path)
     if kind == "run" and (selection or rows):
@@ -131,8 +142,10 @@ def draw(
             stem = root.attrs["sweep_name"]
     finally:
         data.close()
-    # what --select fixed is in the file names: figures of two selections never replace each other
-    stem += "".join(f"_{dim}{value}" for dim, value in selection.items())
+    if kind != "run":  # each name carries the --select and --rows choices that apply to its figure
+        from .sweeps import file_name
+
+        figs = {file_name(name, selection, rows): fig for name, fig in figs.items()}
     return save_all(figs, out_dir, stem, plt_())
 
 

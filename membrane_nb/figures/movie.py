@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..files import atomic_write, check_output_file
+from ..files import atomic_write, check_output_file, claim_output
 from ..params import SceneError
 from ..stats import CELL_QUANTITIES, cell_quantity
 from .common import label, plt_
@@ -118,123 +118,129 @@ def movie(
     if out.suffix.lower() in FORMATS:  # a name without the suffix of a movie gets that error first
         check_output_file(out, force=force, inputs=[path], what="-o", example=f"sheet{out.suffix.lower()}")
     _check(path, out, quantity, max_frames, width, fps)
-    kind, ds = open_input(path)
-    try:
-        if kind != "run":
-            raise SceneError(f"{path}: is a sweep; a movie shows one run (a point file DIR/point-<key>.nc is one)")
-        if "position" not in ds or "velocity" not in ds:
-            raise SceneError(f"{path}: a movie needs position and velocity (observe.snapshot)")
-        if ds.sizes["t_snapshot"] < 2:
-            raise SceneError(
-                f"{path}: a movie needs at least 2 snapshot times (observe.snapshot.times), this run has "
-                f"{ds.sizes['t_snapshot']}"
-            )
-        reals = ds["realization"].values
-        if realization not in reals:
-            raise SceneError(
-                f"--realization {realization}: not in this run (realizations {reals.min()}..{reals.max()})"
-            )
-        one = ds.sel(realization=[realization])
+    example = f"sheet{out.suffix.lower()}"
+    check_output_file(out, force=True, inputs=[path], what="-o", example=example)
+    with claim_output(out):  # one process writes this movie; a second is refused at once
+        check_output_file(out, force=force, inputs=[path], what="-o", example=example)
+        kind, ds = open_input(path)
         try:
-            colour = cell_quantity(one, quantity).isel(realization=0)
-        except ValueError as exc:
-            raise SceneError(f"--color {quantity}: {exc}") from None
-        keep = frame_indices(ds.sizes["t_snapshot"], max_frames)
-        pos = one["position"].isel(realization=0, t_snapshot=keep).values  # (frames, cell, component)
-        vel = one["velocity"].isel(realization=0, t_snapshot=keep).values
-        colour = colour.isel(t_snapshot=keep)
-        times = one["t_snapshot"].values[keep]
-        ds_cells = ds.sizes["cell"]
-        N = int(round(math.sqrt(ds_cells)))
-        attrs_v = one["velocity"].attrs
-        driven_edge = ds.attrs.get("drive") == "ldm"
-    finally:
-        ds.close()
-
-    y, x = pos[..., 1], pos[..., 0]
-    vy, vx = vel[..., 1], vel[..., 0]
-    # arrows on a sub-lattice, on one scale for the movie: a 99th-percentile arrow (the pulled edge's,
-    # which is a few per cent of the arrows) spans 1.5 spacings
-    stride = max(1, math.ceil(N / ARROWS))
-    spacing = stride * math.sqrt(2.0)  # along Y, in a0
-    sub = (np.arange(0, N, stride)[:, None] * N + np.arange(0, N, stride)[None, :]).ravel()
-    fast = float(np.percentile(np.hypot(vx[:, sub], vy[:, sub]), 99)) if arrows else 0.0
-    scale = fast / (1.5 * spacing) if fast > 0 else 1.0
-    # the view: Y across, X down (row 0, the wound edge, at the top); every cell and arrow tip of every frame
-    ys, xs = [y], [x]
-    if arrows:
-        ys.append(y[:, sub] + vy[:, sub] / scale)
-        xs.append(x[:, sub] + vx[:, sub] / scale)
-    pad = 1.0
-    ylo, yhi = min(float(a.min()) for a in ys) - pad, max(float(a.max()) for a in ys) + pad
-    xlo, xhi = min(float(a.min()) for a in xs) - pad, max(float(a.max()) for a in xs) + pad
-    aspect = (xhi - xlo) / (yhi - ylo)
-    w_px = width - width % 2
-    h_px = int(min(max(w_px * aspect * 0.9 + 0.125 * w_px, 0.6 * w_px), 1.5 * w_px))
-    h_px -= h_px % 2  # even sizes: the H.264 encoder needs them
-    if out.suffix.lower() == ".gif" and len(keep) * w_px * h_px * 4 > GIF_BYTES:
-        raise SceneError(
-            f"-o {out}: {len(keep)} GIF frames of {w_px} x {h_px} pixels need "
-            f"{len(keep) * w_px * h_px * 4 / 2**30:.1f} GiB of memory; lower --max-frames or --width, or write .mp4"
-        )
-    values = colour.values
-    # the driven edge of the LDM carries the drive's traction: scale the colours by the other rows
-    bulk = np.arange(ds_cells) // N > 0 if (driven_edge and quantity.startswith("traction")) else slice(None)
-    lo, hi, cmap, extend = colour_scale(values[:, bulk], quantity)
-    plt = plt_()
-    dpi = 100
-    unit = attrs_v.get("model_units", "a0/t0").split("/")[0]
-    fonts = {"font.size": 10 * min(max(w_px / 720, 0.7), 2.2)}
-    if out.suffix.lower() == ".mp4":
-        fonts["animation.ffmpeg_path"] = ffmpeg_path()
-    with plt.rc_context(fonts):
-        fig, ax = plt.subplots(figsize=(w_px / dpi, h_px / dpi), dpi=dpi, layout="constrained")
-        ax.set_xlim(ylo, yhi)
-        ax.set_ylim(xhi, xlo)
-        ax.set_aspect("equal")
-        ax.set_xlabel(f"Y [{unit}]", fontsize="small")
-        ax.set_ylabel(f"X [{unit}], wound edge at the top", fontsize="small")
-        # a dot about 0.7 a0 across; a thin grey rim keeps the cells that the map draws white visible
-        px_per_unit = (w_px * 0.8) / (yhi - ylo)
-        size = (0.7 * px_per_unit * 72 / dpi) ** 2
-        dots = ax.scatter(
-            y[0], x[0], c=values[0], s=size, cmap=cmap, vmin=lo, vmax=hi, marker="o",
-            edgecolors="0.6" if cmap == "RdBu_r" else "none", linewidths=0.3,
-        )  # fmt: skip
-        fig.colorbar(dots, ax=ax, label=label(colour), shrink=0.8, extend=extend)
-        quiver = None
-        if arrows:
-            quiver = ax.quiver(
-                y[0, sub], x[0, sub], vy[0, sub], vx[0, sub],
-                angles="xy", scale_units="xy", scale=scale, width=0.002, color="k", alpha=0.8,
-            )  # fmt: skip
-        title = ax.set_title("", fontsize="medium")
-
-        def frame(k: int) -> None:
-            dots.set_offsets(np.column_stack([y[k], x[k]]))
-            dots.set_array(values[k])
-            if quiver is not None:
-                quiver.set_offsets(np.column_stack([y[k, sub], x[k, sub]]))
-                quiver.set_UVC(vy[k, sub], vx[k, sub])
-            title.set_text(f"t = {times[k]:g} t0   (frame {k + 1} of {len(keep)}, realization {realization})")
-
-        if out.suffix.lower() == ".gif":
-            writer = animation.PillowWriter(fps=fps)
-        else:
-            writer = animation.FFMpegWriter(fps=fps, codec="libx264", extra_args=["-pix_fmt", "yuv420p", "-f", "mp4"])
-        from ..progress import bar
-
-        try:
-            with atomic_write(out, keep_suffix=True) as tmp, writer.saving(fig, str(tmp), dpi):
-                with bar(f"movie {out.name}", enabled=progress, unit="frame") as report:
-                    for k in range(len(keep)):
-                        frame(k)
-                        writer.grab_frame()
-                        if report is not None:
-                            report(k + 1, len(keep))
+            if kind != "run":
+                raise SceneError(f"{path}: is a sweep; a movie shows one run (a point file DIR/point-<key>.nc is one)")
+            if "position" not in ds or "velocity" not in ds:
+                raise SceneError(f"{path}: a movie needs position and velocity (observe.snapshot)")
+            if ds.sizes["t_snapshot"] < 2:
+                raise SceneError(
+                    f"{path}: a movie needs at least 2 snapshot times (observe.snapshot.times), this run has "
+                    f"{ds.sizes['t_snapshot']}"
+                )
+            reals = ds["realization"].values
+            if realization not in reals:
+                raise SceneError(
+                    f"--realization {realization}: not in this run (realizations {reals.min()}..{reals.max()})"
+                )
+            one = ds.sel(realization=[realization])
+            try:
+                colour = cell_quantity(one, quantity).isel(realization=0)
+            except ValueError as exc:
+                raise SceneError(f"--color {quantity}: {exc}") from None
+            keep = frame_indices(ds.sizes["t_snapshot"], max_frames)
+            pos = one["position"].isel(realization=0, t_snapshot=keep).values  # (frames, cell, component)
+            vel = one["velocity"].isel(realization=0, t_snapshot=keep).values
+            colour = colour.isel(t_snapshot=keep)
+            times = one["t_snapshot"].values[keep]
+            ds_cells = ds.sizes["cell"]
+            N = int(round(math.sqrt(ds_cells)))
+            attrs_v = one["velocity"].attrs
+            driven_edge = ds.attrs.get("drive") == "ldm"
         finally:
-            plt.close(fig)
-    return out, len(keep)
+            ds.close()
+
+        y, x = pos[..., 1], pos[..., 0]
+        vy, vx = vel[..., 1], vel[..., 0]
+        # arrows on a sub-lattice, on one scale for the movie: a 99th-percentile arrow (the pulled edge's,
+        # which is a few per cent of the arrows) spans 1.5 spacings
+        stride = max(1, math.ceil(N / ARROWS))
+        spacing = stride * math.sqrt(2.0)  # along Y, in a0
+        sub = (np.arange(0, N, stride)[:, None] * N + np.arange(0, N, stride)[None, :]).ravel()
+        fast = float(np.percentile(np.hypot(vx[:, sub], vy[:, sub]), 99)) if arrows else 0.0
+        scale = fast / (1.5 * spacing) if fast > 0 else 1.0
+        # the view: Y across, X down (row 0, the wound edge, at the top); every cell and arrow tip of every frame
+        ys, xs = [y], [x]
+        if arrows:
+            ys.append(y[:, sub] + vy[:, sub] / scale)
+            xs.append(x[:, sub] + vx[:, sub] / scale)
+        pad = 1.0
+        ylo, yhi = min(float(a.min()) for a in ys) - pad, max(float(a.max()) for a in ys) + pad
+        xlo, xhi = min(float(a.min()) for a in xs) - pad, max(float(a.max()) for a in xs) + pad
+        aspect = (xhi - xlo) / (yhi - ylo)
+        w_px = width - width % 2
+        h_px = int(min(max(w_px * aspect * 0.9 + 0.125 * w_px, 0.6 * w_px), 1.5 * w_px))
+        h_px -= h_px % 2  # even sizes: the H.264 encoder needs them
+        if out.suffix.lower() == ".gif" and len(keep) * w_px * h_px * 4 > GIF_BYTES:
+            raise SceneError(
+                f"-o {out}: {len(keep)} GIF frames of {w_px} x {h_px} pixels need "
+                f"{len(keep) * w_px * h_px * 4 / 2**30:.1f} GiB of memory; lower --max-frames or --width, or write .mp4"
+            )
+        values = colour.values
+        # the driven edge of the LDM carries the drive's traction: scale the colours by the other rows
+        bulk = np.arange(ds_cells) // N > 0 if (driven_edge and quantity.startswith("traction")) else slice(None)
+        lo, hi, cmap, extend = colour_scale(values[:, bulk], quantity)
+        plt = plt_()
+        dpi = 100
+        unit = attrs_v.get("model_units", "a0/t0").split("/")[0]
+        fonts = {"font.size": 10 * min(max(w_px / 720, 0.7), 2.2)}
+        if out.suffix.lower() == ".mp4":
+            fonts["animation.ffmpeg_path"] = ffmpeg_path()
+        with plt.rc_context(fonts):
+            fig, ax = plt.subplots(figsize=(w_px / dpi, h_px / dpi), dpi=dpi, layout="constrained")
+            ax.set_xlim(ylo, yhi)
+            ax.set_ylim(xhi, xlo)
+            ax.set_aspect("equal")
+            ax.set_xlabel(f"Y [{unit}]", fontsize="small")
+            ax.set_ylabel(f"X [{unit}], wound edge at the top", fontsize="small")
+            # a dot about 0.7 a0 across; a thin grey rim keeps the cells that the map draws white visible
+            px_per_unit = (w_px * 0.8) / (yhi - ylo)
+            size = (0.7 * px_per_unit * 72 / dpi) ** 2
+            dots = ax.scatter(
+                y[0], x[0], c=values[0], s=size, cmap=cmap, vmin=lo, vmax=hi, marker="o",
+                edgecolors="0.6" if cmap == "RdBu_r" else "none", linewidths=0.3,
+            )  # fmt: skip
+            fig.colorbar(dots, ax=ax, label=label(colour), shrink=0.8, extend=extend)
+            quiver = None
+            if arrows:
+                quiver = ax.quiver(
+                    y[0, sub], x[0, sub], vy[0, sub], vx[0, sub],
+                    angles="xy", scale_units="xy", scale=scale, width=0.002, color="k", alpha=0.8,
+                )  # fmt: skip
+            title = ax.set_title("", fontsize="medium")
+
+            def frame(k: int) -> None:
+                dots.set_offsets(np.column_stack([y[k], x[k]]))
+                dots.set_array(values[k])
+                if quiver is not None:
+                    quiver.set_offsets(np.column_stack([y[k, sub], x[k, sub]]))
+                    quiver.set_UVC(vy[k, sub], vx[k, sub])
+                title.set_text(f"t = {times[k]:g} t0   (frame {k + 1} of {len(keep)}, realization {realization})")
+
+            if out.suffix.lower() == ".gif":
+                writer = animation.PillowWriter(fps=fps)
+            else:
+                writer = animation.FFMpegWriter(
+                    fps=fps, codec="libx264", extra_args=["-pix_fmt", "yuv420p", "-f", "mp4"]
+                )
+            from ..progress import bar
+
+            try:
+                with atomic_write(out, keep_suffix=True) as tmp, writer.saving(fig, str(tmp), dpi):
+                    with bar(f"movie {out.name}", enabled=progress, unit="frame") as report:
+                        for k in range(len(keep)):
+                            frame(k)
+                            writer.grab_frame()
+                            if report is not None:
+                                report(k + 1, len(keep))
+            finally:
+                plt.close(fig)
+        return out, len(keep)
 
 
 def colour_scale(values: np.ndarray, quantity: str) -> tuple[float, float, str, str]:

@@ -59,6 +59,7 @@ _KEPT_ATTRS = (
     "precision",
     "backend",
     "velocity_definition",
+    "units_system",
     "units_note",
     "model_units_scales",
     "Conventions",

@@ -23,6 +23,7 @@ from ..files import file_lock, partial_prefix
 from ..io import write_netcdf
 from ..params import SceneError
 from ..restart import CheckpointError, checkpoint_path, discard, execute
+from ..units import UnitsError, require_model_units
 from . import zarrstore
 from .combine import write_combined
 from .config import SweepConfig, checked_scene
@@ -43,7 +44,10 @@ def _point_file(path: Path, key: str, coords: dict) -> str:
         with xr.open_dataset(path, engine="netcdf4") as ds:
             if ds.attrs.get("point_key") != key:
                 return ""
+            require_model_units(ds, str(path), "a sweep's point files stay in model units; move this copy out")
             return "ok" if labelled_as(ds, coords) else "other"
+    except UnitsError:
+        raise
     except (OSError, ValueError, RuntimeError):
         return ""
 
@@ -200,12 +204,18 @@ def run_point(
 
 
 def _clean_partials(out_dir: Path) -> None:
-    """Remove temporary point files that no process is writing (left by a killed run)."""
+    """Remove temporary files that no process is writing (left by a killed run): points and the combine's."""
     for tmp in out_dir.glob(".point-*.part"):
         key = tmp.name[len(".point-") :].split(".nc", 1)[0]
         with file_lock(_lock_path(out_dir, key), blocking=False) as held:
             if held:
                 _remove_partials(out_dir, key)
+    combined = list(out_dir.glob(f"{partial_prefix(out_dir / SWEEP_FILE)}*.part"))
+    if combined:  # a combine holds the folder's lock while it writes: one that is not held was killed
+        with file_lock(out_dir / LOCK_FILE, blocking=False) as held:
+            if held:
+                for tmp in combined:
+                    tmp.unlink(missing_ok=True)
 
 
 def _executor_env(workers: int) -> dict:
@@ -388,9 +398,13 @@ def run_sweep(
             raise type(exc)(f"{p.label}: {exc}{more}")
     except BaseException as exc:
         n = len(zarrstore.done(cfg, store, out_dir)) if store is not None else _n_complete(out_dir, pts)
-        exc.sweep_note = (
-            f"{n} of {len(pts)} points are complete in {out_dir} and kept; rerun the same command to resume"
+        how = (
+            "a diverged point diverges again with the same settings (reduce run.dt), the others resume "
+            "when the command is run again"
+            if isinstance(exc, DivergenceError)
+            else "rerun the same command to resume"
         )
+        exc.sweep_note = f"{n} of {len(pts)} points are complete in {out_dir} and kept; {how}"
         raise
     finally:
         bar.close()
