@@ -99,10 +99,10 @@ def _same_scene(text: str, scene) -> bool:
     import yaml
 
     from .params import SceneError
-    from .scene import load_scene, parse_yaml
+    from .scene import load_scene, parse_stored_yaml
 
     try:
-        other = load_scene(parse_yaml(text))
+        other = load_scene(parse_stored_yaml(text))
     except (SceneError, yaml.YAMLError, TypeError, ValueError):
         return False
     return (other.model, other.run, other.observe) == (scene.model, scene.run, scene.observe)

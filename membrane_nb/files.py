@@ -164,7 +164,8 @@ def refuse_non_regular(path: str | Path, what: str = "output") -> None:
                     "give the file's own path or another name"
                 )
             raise NotRegularFileError(
-                f"{what} {path}: is {kind}, not a regular file; --force replaces only a regular file, give another name"
+                f"{what} {path}: is {kind}, not a regular file; an output replaces only a regular file (with "
+                "--force), give another name"
             )
 
 
@@ -389,35 +390,55 @@ def _holder(fd: int) -> str:
 
 
 @contextlib.contextmanager
-def claim_output(path: str | Path, what: str = "-o") -> Iterator[Path]:
+def claim_output(path: str | Path, what: str = "-o", lock: str | Path | None = None) -> Iterator[Path]:
     """Hold the output ``path`` for this process while the block runs, or refuse at once.
 
     An exclusive, non-blocking ``flock`` on :func:`lock_path` (created in the output's folder,
     which must exist) is taken before anything is computed and kept until after the output
     has been renamed into place, so that a second run into the same output, with ``--force``
     or without, is refused at once instead of computing everything and then losing its result
-    or the first one's. The lock file holds the holder's process id and command; it is removed
+    or the first one's. Temporary files of ``path`` that a killed write left are removed when the
+    claim is taken and when it ends. The lock file holds the holder's process id and command; it is removed
     by its holder at the end (a killed holder leaves it, harmless: the lock went with the
     process, and the next claim takes and removes it).
+
+    The lock file is opened without following a symbolic link and must be a regular file: a
+    link, FIFO, device or folder planted at its name is refused, never written through or removed.
+    ``lock`` names another lock file than :func:`lock_path` (``figures`` locks a file inside its
+    output folder).
 
     Raises
     ------
     OutputBusyError
         Another process holds the claim; the message names it.
     OutputPathError
-        No file can be created in the output's folder.
+        No file can be created in the output's folder, or something that is not a regular file
+        is at the lock file's name.
     """
     import fcntl
 
     path = Path(path)
-    lock = lock_path(path)
+    lock = lock_path(path) if lock is None else Path(lock)
+    flags = os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0)
     while True:
         try:
-            fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666 & ~current_umask())
+            fd = os.open(lock, flags, 0o666 & ~current_umask())
         except OSError as exc:
+            if exc.errno in (errno.ELOOP, errno.EISDIR, errno.ENXIO):
+                raise OutputPathError(
+                    f"{what} {path}: its lock file {lock} is not a regular file; remove it and run again"
+                ) from None
+            if os.path.lexists(lock):  # left by another user's run, say
+                raise OutputPathError(
+                    f"{what} {path}: cannot open its lock file {lock} ({exc.strerror or exc}); remove it if no "
+                    "run is writing this output"
+                ) from None
             raise OutputPathError(
                 f"{what} {path}: cannot create files in folder {lock.parent} ({exc.strerror or exc})"
             ) from None
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            os.close(fd)
+            raise OutputPathError(f"{what} {path}: its lock file {lock} is not a regular file; remove it and run again")
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -437,11 +458,37 @@ def claim_output(path: str | Path, what: str = "-o") -> Iterator[Path]:
         command = " ".join(os.path.basename(a) if i == 0 else a for i, a in enumerate(sys.argv[:3]))
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()} {_printable(command)}\n".encode("utf-8", "replace"), 0)
+        remove_stale_partials(path)  # no other process writes this output now: what is there was left by a kill
         yield path
+        remove_stale_partials(path)
     finally:
         with contextlib.suppress(OSError):
             os.unlink(lock)
         os.close(fd)  # closing releases the lock, after the unlink: a waiter then sees the name gone
+
+
+def stale_partials(path: str | Path) -> list[Path]:
+    """The temporary files :func:`atomic_write` makes for ``path`` (``.NAME.XXXXXXXX.part[.suffix]``).
+
+    Only the names of ``path`` itself: not those of ``NAME.checkpoint`` or of another file whose
+    name starts with NAME.
+    """
+    import re
+
+    path = Path(path)
+    pattern = re.compile(rf"{re.escape(partial_prefix(path))}[A-Za-z0-9_]{{8}}\.part(\.[^.]+)?")
+    try:
+        names = os.listdir(path.parent if str(path.parent) else ".")
+    except OSError:
+        return []
+    return sorted(path.parent / n for n in names if pattern.fullmatch(n))
+
+
+def remove_stale_partials(path: str | Path) -> None:
+    """Remove the temporary files of ``path`` left by a killed write; call only while holding its claim."""
+    for tmp in stale_partials(path):
+        with contextlib.suppress(OSError):
+            tmp.unlink()
 
 
 def _printable(text: str) -> str:

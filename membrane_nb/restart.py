@@ -30,7 +30,7 @@ from .dynamics import host_changed
 from .engine import Ensemble, RunResult
 from .files import check_output_file
 from .params import Scene, SceneError
-from .units import require_model_units
+from .units import ROUND_TRIP, UnitsError, require_model_units
 
 __all__ = [
     "CheckpointError",
@@ -87,13 +87,13 @@ def resume(ens: Ensemble, path: str | Path, tidy: bool = True) -> bool:
 
 
 def _stored_scene(ds, path: Path, flag: str = "--continue-from") -> Scene:
-    from .scene import load_scene, parse_yaml
+    from .scene import load_scene, parse_stored_yaml
 
     text = ds.attrs.get("scene_yaml")
     if not text:
         raise SceneError(f"{flag} {path}: not a run file of membrane_nb (no scene_yaml attribute)")
     try:
-        scene = load_scene(parse_yaml(text))  # bounded: the file may come from anywhere
+        scene = load_scene(parse_stored_yaml(text))  # bounded: the file may come from anywhere
     except SceneError as exc:
         raise SceneError(f"{flag} {path}: its stored scene is not valid here ({exc})") from None
     return dataclasses.replace(scene, name=str(ds.attrs.get("scene_name", scene.name)))
@@ -213,9 +213,10 @@ def continue_from_file(ens: Ensemble, path: str | Path, flag: str = "--continue-
         raise SceneError(f"{flag} {exc}") from None
     except (OSError, ValueError, RuntimeError) as exc:
         raise SceneError(f"{flag} {path}: cannot be read as a run file ({exc})") from None
-    require_model_units(
-        ds, f"{flag} {path}", "continue from the model-units file the run wrote (a continuation is bit for bit)"
-    )
+    hint = "continue from the model-units file the run wrote (a continuation is bit for bit)"
+    require_model_units(ds, f"{flag} {path}", hint)
+    if ROUND_TRIP in ds.attrs:
+        raise UnitsError(f"{flag} {path}: was converted back from physical units (units.to_model); {hint}")
     version = ds.attrs.get("membrane_nb_version")
     if version != __version__:
         raise SceneError(
@@ -241,15 +242,23 @@ def continue_from_file(ens: Ensemble, path: str | Path, flag: str = "--continue-
     run = ens.scene.run
     # in step order, and at each step in the observer's order: the records (and so the dataset's
     # variables) come in the order in which a direct run makes them
+    stored_times: dict[str, np.ndarray] = {}
+    arrays: dict[str, tuple[np.ndarray, int]] = {}  # each variable's values and the axis of its time
     for s in sorted(k for k in observer.at if k <= end):
         for name in observer.at[s]:
             o = obs.OBSERVABLES[name]
             td = obs.time_dim(name)
-            i = int(np.argmin(np.abs(ds[td].values - s * run.dt)))
+            if td not in stored_times:
+                stored_times[td] = ds[td].values
+            i = _nearest(stored_times[td], s * run.dt)
             observer.times[name].append(s * run.dt)
             for var in o.names:
-                a = ds[var]
-                value = a.values if var in o.constant else a.isel({td: i}).values
+                if var not in arrays:
+                    a = ds[var]
+                    arrays[var] = (a.values, -1 if var in o.constant else a.get_axis_num(td))
+                values, axis = arrays[var]
+                # one time of the stored array, as a.isel({td: i}).values gives it (without xarray's cost per call)
+                value = values if axis < 0 else values[(slice(None),) * axis + (i,)]
                 if value.dtype.kind in "iu":  # stored as 32-bit in the file; recorded as int64
                     value = value.astype(np.int64)
                 if var in o.constant:
@@ -257,6 +266,17 @@ def continue_from_file(ens: Ensemble, path: str | Path, flag: str = "--continue-
                 else:
                     observer.records[var].append(value)
     observer.observed = {s for s in observer.at if s <= end}
+
+
+def _nearest(times: np.ndarray, t: float) -> int:
+    """The index of the time in ``times`` (ascending) nearest to ``t``, the first of two as near.
+
+    What ``argmin(|times - t|)`` gives, in O(log n): a run with 10^5 listed times is continued in
+    seconds, not minutes.
+    """
+    j = int(np.searchsorted(times, t))
+    near = [k for k in (j - 1, j) if 0 <= k < len(times)]
+    return min(near, key=lambda k: abs(times[k] - t))
 
 
 def execute(

@@ -397,9 +397,29 @@ def parse_yaml(text: str, *, limits: bool = True) -> Any:
             f"the YAML text has {len(text)} characters; at most {MAX_YAML_BYTES} (1 MiB) are allowed "
             "(docs/scenes.md, Limits)"
         )
+    return _parse(text, MAX_YAML_NODES if limits else None)
+
+
+# the scene a file of the package stores (its scene_yaml) may list up to MAX_TIMES times for each observable
+# (a scene given from Python): room for all of them, with aliases still counted expanded
+MAX_STORED_NODES = 8 * MAX_TIMES + MAX_YAML_NODES
+
+
+def parse_stored_yaml(text: str) -> Any:
+    """Parse the scene YAML that a file of the package stores (``scene_yaml``), bounded for that.
+
+    A stored scene may be larger than a scene file (a scene given from Python may list
+    :data:`~membrane_nb.params.MAX_TIMES` times for each observable), so neither the 1 MiB size
+    limit nor the node limit of :func:`parse_yaml` applies; the expanded document may still have at
+    most :data:`MAX_STORED_NODES` nodes, so that an alias bomb in a crafted file is refused too.
+    """
+    return _parse(text, MAX_STORED_NODES)
+
+
+def _parse(text: str, max_nodes: int | None) -> Any:
     try:
         # what yaml.safe_load does, with the composed tree counted and checked first
-        loader = _BoundedLoader(text, MAX_YAML_NODES if limits else None)
+        loader = _BoundedLoader(text, max_nodes)
         try:
             node = loader.get_single_node()
             if node is None:
@@ -616,7 +636,9 @@ def load_scene(
 def require_observables(scene: Scene) -> Scene:
     """Refuse a scene that would record nothing (an empty ``observe`` section)."""
     if scene.observe.records_nothing:
-        keys = ", ".join(schema()["observe"])
+        from .observables import OBSERVABLES
+
+        keys = ", ".join(k for k in schema()["observe"] if k in OBSERVABLES)
         raise SceneError(
             f"observe: nothing to record; ask for at least one observable ({keys}; docs/scenes.md)",
             where=scene.source or None,  # the file or built-in scene, in front of the message as for any other

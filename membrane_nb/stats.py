@@ -376,9 +376,9 @@ def cell_quantity(ds: xr.Dataset, name: str) -> xr.DataArray:
                 f"cell quantity {name} needs the drift velocity (observe.velocity: drift); this run has "
                 f"{ds.attrs['velocity_definition'].split(':')[0]} velocities, which include the noise"
             )
-        from .scene import load_scene, parse_yaml
+        from .scene import load_scene, parse_stored_yaml
 
-        m = load_scene(parse_yaml(ds.attrs["scene_yaml"])).model
+        m = load_scene(parse_stored_yaml(ds.attrs["scene_yaml"])).model
         row = np.arange(ds.sizes["cell"]) // m.N
         drive = np.exp(-row / m.xi) if m.drive == "pm" else (row == 0).astype(np.float64)
         force_x = xr.DataArray(-m.F0 * drive, dims="cell")

@@ -705,12 +705,151 @@ def test_an_output_another_process_holds_is_refused_at_once(outputs, tmp_path, c
         "movie": ["movie", outputs["run"], "-o", target, "--max-frames", "2", "--width", "320"],
         "bench": ["bench", "--json", target],
     }[command]
-    with claim_output(target, what="-o" if command != "bench" else "--json"):  # another open file: flock excludes it
+    if command == "figures":  # a folder's lock is inside it
+        from membrane_nb.figures import FOLDER_LOCK
+
+        target.mkdir()
+        held = claim_output(target, lock=target / FOLDER_LOCK)
+    else:
+        held = claim_output(target, what="-o" if command != "bench" else "--json")
+    with held:  # another open file: flock excludes it
         code, out, err = _main(capsys, *argv)
     line = _assert_refused(code, err)
     assert f"process {os.getpid()}" in line and "is writing it" in line, line
-    assert out == "" and not target.exists()
-    assert [p.name for p in tmp_path.iterdir()] == []  # and the lock file went with its holder
+    assert out == ""
+    if command == "figures":
+        assert list(target.iterdir()) == []  # nothing drawn, and the lock file went with its holder
+    else:
+        assert not target.exists()
+        assert [p.name for p in tmp_path.iterdir()] == []  # and the lock file went with its holder
+
+
+@pytest.mark.parametrize("spelling", ["link", "dot", "nested"])
+def test_figures_lock_their_folder_however_it_is_spelled(outputs, tmp_path, capsys, spelling):
+    """The lock is inside the output folder: a link to it, another spelling or a path created on the way all meet it."""
+    from membrane_nb.figures import FOLDER_LOCK
+    from membrane_nb.files import claim_output
+
+    real = tmp_path / "a" / "b" / "figs"
+    real.mkdir(parents=True)
+    (tmp_path / "link").symlink_to(real, target_is_directory=True)
+    spelled = {"link": tmp_path / "link", "dot": tmp_path / "a" / "." / "b" / ".." / "b" / "figs", "nested": real}
+    with claim_output(real, lock=real / FOLDER_LOCK):
+        code, _, err = _main(capsys, "figures", outputs["run"], "-o", spelled[spelling])
+    _assert_refused(code, err)
+    assert list(real.iterdir()) == []
+
+
+def test_figures_draw_into_a_folder_whose_parent_is_not_writable(outputs, tmp_path, capsys):
+    """Nothing is written beside the output folder: its parent may be read-only (as / is for -o /tmp)."""
+    parent = tmp_path / "ro"
+    (parent / "figs").mkdir(parents=True)
+    parent.chmod(0o555)
+    try:
+        code, out, err = _main(capsys, "figures", outputs["run"], "-o", parent / "figs")
+        assert code == 0, err
+        assert sorted(p.name for p in parent.iterdir()) == ["figs"]  # no lock file beside the folder
+        assert any(p.suffix == ".png" for p in (parent / "figs").iterdir())
+        assert not any(p.name.startswith(".") for p in (parent / "figs").iterdir())
+    finally:
+        parent.chmod(0o755)
+
+
+@pytest.mark.parametrize("planted", ["symlink", "fifo", "directory"])
+def test_a_lock_file_name_taken_by_something_else_is_refused_and_left_alone(tiny, tmp_path, capsys, planted):
+    victim = tmp_path / "precious.txt"
+    victim.write_text("precious data")
+    out = tmp_path / "o.nc"
+    lock = tmp_path / ".o.nc.lock"
+    if planted == "symlink":
+        lock.symlink_to(victim)
+    elif planted == "fifo":
+        os.mkfifo(lock)
+    else:
+        lock.mkdir()
+    code, _, err = _main(capsys, "run", tiny, "-o", out)
+    line = _assert_refused(code, err)
+    assert "lock file" in line and "not a regular file" in line, line
+    assert victim.read_text() == "precious data" and os.path.lexists(lock) and not out.exists()
+
+
+def test_temporary_files_of_a_killed_write_are_removed_by_the_next_run(tiny, tmp_path, capsys):
+    """Left by a write killed with SIGKILL: removed once the next command into that output holds it."""
+    out = tmp_path / "o.nc"
+    # the check-point's temporary files go too (restart removes them before it looks for a check-point)
+    stale = [tmp_path / ".o.nc.abcd1234.part", tmp_path / ".o.nc.abcd_678.part.gif"]
+    stale.append(tmp_path / ".o.nc.checkpoint.abcd1234.part")
+    kept = [tmp_path / ".o.nc.x.part", tmp_path / ".o.ncx.abcd1234.part"]
+    for p in stale + kept:
+        p.write_bytes(b"partial")
+    code, _, err = _main(capsys, "run", tiny, "-o", out)
+    assert code == 0, err
+    assert not any(p.exists() for p in stale)
+    assert all(p.exists() for p in kept)  # names that are not temporary files of o.nc
+    figs = tmp_path / "figs"
+    figs.mkdir()
+    (figs / ".o_fig2c_Phi.png.abcd1234.part").write_bytes(b"partial")
+    code, _, err = _main(capsys, "figures", out, "-o", figs)
+    assert code == 0, err
+    assert not any(p.name.endswith(".part") for p in figs.iterdir())
+
+
+def test_a_run_converted_back_from_physical_units_is_not_continued(outputs, tmp_path, capsys):
+    """to_model's round trip is not bit for bit: continuing from it would not equal the longer run."""
+    from membrane_nb.units import to_model
+
+    back = write_netcdf(to_model(open_run(outputs["run-physical"])), tmp_path / "back.nc")
+    target = tmp_path / "longer.nc"
+    code, _, err = _main(
+        capsys, "run", outputs["scene"], "--set", f"run.t_end={T_LONGER}", "-o", target, "--continue-from", back
+    )
+    line = _assert_refused(code, err)
+    assert "converted back from physical units" in line and not target.exists(), line
+
+
+def test_a_stored_scene_with_more_listed_times_than_a_file_may_hold_is_read_back():
+    """What a file stores (scene_yaml) is read with room for the 10^6 listed times of a scene from Python."""
+    from membrane_nb.params import MAX_YAML_NODES
+    from membrane_nb.scene import YAMLLimitError, parse_stored_yaml, parse_yaml
+
+    times = [0.5 * k for k in range(1, MAX_YAML_NODES + 5_001)]
+    text = yaml.safe_dump({"observe": {"order_parameter": {"times": times}}}, default_flow_style=None)
+    assert parse_stored_yaml(text)["observe"]["order_parameter"]["times"] == times
+    with pytest.raises(YAMLLimitError):  # too many for a scene file
+        parse_yaml(text)
+    bomb = "a: &a [1, 1, 1, 1, 1, 1, 1, 1, 1, 1]\n" + "".join(
+        f"{c}: &{c} [{', '.join([f'*{p}'] * 10)}]\n" for p, c in zip("abcdefgh", "bcdefghi", strict=True)
+    )  # 10^9 values once expanded
+    with pytest.raises(YAMLLimitError):
+        parse_stored_yaml(bomb)
+
+
+def test_continuing_copies_each_stored_time_by_its_nearest_match():
+    """restart._nearest is argmin(|times - t|) (the first of two as near), in O(log n)."""
+    from membrane_nb.restart import _nearest
+
+    rng = np.random.default_rng(3)
+    times = np.sort(rng.choice(np.arange(0, 1000) * 0.25, size=200, replace=False))
+    for t in [*times, *(rng.uniform(-5, 260, size=500)), times[3] + (times[4] - times[3]) / 2]:
+        assert _nearest(times, t) == int(np.argmin(np.abs(times - t))), t
+
+
+@pytest.mark.validate  # two runs with 10^5 observation times and their continuation: about 40 s
+def test_a_run_with_more_listed_times_than_a_file_may_hold_is_continued(tmp_path):
+    """A scene from Python may list 10^6 times; its stored scene_yaml is read back (bounded, with room for that)."""
+    from membrane_nb.params import MAX_YAML_NODES
+
+    n = MAX_YAML_NODES + 5_000
+    scene = {
+        "model": {"N": 2},
+        "run": {"t_end": n * 0.5, "dt": 0.5, "realizations": 1},
+        "observe": {"order_parameter": {"times": [0.5 * k for k in range(1, n + 1)]}, "final_state": True},
+    }
+    first = write_netcdf(membrane_nb.run(scene, include_timing=False), tmp_path / "first.nc")
+    longer = {"run.t_end": (n + 2) * 0.5, "observe.order_parameter.times": [0.5 * k for k in range(1, n + 3)]}
+    continued = membrane_nb.run(scene, longer, continue_from=first, include_timing=False)
+    direct = membrane_nb.run(scene, longer, include_timing=False)
+    np.testing.assert_array_equal(continued.order_parameter.values, direct.order_parameter.values)
 
 
 # ====================================================================== C. the numbered items
@@ -929,3 +1068,21 @@ def test_an_output_in_a_folder_without_files_does_not_name_the_temporary_file(ou
     line = _assert_refused(code, err)
     assert f".{target.name}." not in line and ".part" not in line, line  # the hidden temporary file
     assert str(target) in line, line
+
+
+def test_a_sweep_refuses_a_zarr_store_rewritten_in_physical_units(tmp_path, capsys):
+    """A physical copy written over sweep.zarr is not taken for the sweep's own store (it was, exit 0)."""
+    pytest.importorskip("zarr")
+    (tmp_path / "s.yaml").write_text(TINY)
+    (tmp_path / "sw.yaml").write_text(yaml.safe_dump({"scene": "s.yaml", "grid": {"xi": [2.0, 5.0]}}))
+    out = tmp_path / "o"
+    code, _, err = _main(capsys, "sweep", tmp_path / "sw.yaml", "-o", out, "--format", "zarr")
+    assert code == 0, err
+    store = out / "sweep.zarr"
+    with xr.open_zarr(store) as z:
+        ds = z.load()
+    to_physical(ds).to_zarr(store, mode="w", zarr_format=2)
+    before = _contents(out)
+    code, _, err = _main(capsys, "sweep", tmp_path / "sw.yaml", "-o", out, "--format", "zarr")
+    line = _assert_refused(code, err, out, before)
+    assert "physical units" in line and "to_physical" in line, line

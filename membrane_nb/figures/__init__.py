@@ -13,6 +13,7 @@ The values drawn come from :mod:`membrane_nb.stats`, the functions a notebook us
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 
 import xarray as xr
@@ -103,8 +104,41 @@ def draw(
         Another process is drawing into ``out_dir`` (:func:`~membrane_nb.files.claim_output`).
     """
     check_output_folder(out_dir, inputs=[path], what="-o")  # before Path(): Path("") would be "."
-    with claim_output(out_dir):  # one process at a time draws into a folder
-        return _draw(Path(path), Path(out_dir), select, rows, notes)
+    out_dir = Path(out_dir)
+    created = _make_folders(out_dir)
+    try:
+        # one process at a time draws into a folder: the lock is inside it (the same file however the
+        # folder is spelled, and no file beside it, whose parent may not be writable)
+        with claim_output(out_dir, lock=out_dir.resolve() / FOLDER_LOCK):
+            _remove_partials(out_dir)  # of PNGs whose write was killed: none is being written now
+            try:
+                return _draw(Path(path), out_dir, select, rows, notes)
+            finally:
+                _remove_partials(out_dir)
+    finally:
+        for folder in reversed(created):  # what this call created and left empty goes again
+            with contextlib.suppress(OSError):
+                folder.rmdir()
+
+
+FOLDER_LOCK = ".membrane-nb-figures.lock"
+
+
+def _remove_partials(out_dir: Path) -> None:
+    for tmp in out_dir.glob(".*.png.????????.part"):
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+
+
+def _make_folders(out_dir: Path) -> list[Path]:
+    """Create ``out_dir`` and its missing parents; the folders created, outermost first."""
+    missing = []
+    folder = out_dir.absolute()
+    while not folder.exists():
+        missing.append(folder)
+        folder = folder.parent
+    out_dir.mkdir(parents=True, exist_ok=True)
+    return list(reversed(missing))
 
 
 def _draw(path: Path, out_dir: Path, select, rows, notes) -> list[Path]:

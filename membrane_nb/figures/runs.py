@@ -16,13 +16,13 @@ import numpy as np
 import xarray as xr
 
 from ..params import SceneError
-from ..scene import load_scene, parse_yaml
+from ..scene import load_scene, parse_stored_yaml
 from ..theory import chain_velocity, continuum_velocity
 from .common import at_time, plt_, unit_of
 
 
 def _scene(ds):
-    return load_scene(parse_yaml(ds.attrs["scene_yaml"]))  # bounded, as any YAML the package reads
+    return load_scene(parse_stored_yaml(ds.attrs["scene_yaml"]))  # bounded, with room for a stored scene
 
 
 def fig2a(ds, plt):
