@@ -11,8 +11,23 @@ setup: $(STAMP)
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e ".[test,dask,plot,movie,cf,zarr,cuda,docs]"
+	$(PY) -m pip install -q -e ".[test,dask,plot,movie,cf,zarr,cuda,docs,units]"
 	touch $(STAMP)
+
+# optional, the system part of the set-up: the UDUNITS-2 C library (Debian's libudunits2-0) that the
+# cfchecker and UDUNITS tests of tests/test_cf.py load, installed as .ci/run installs it (as root, with
+# apt-get). Elsewhere it installs nothing: it prints the command to run and fails. make test does not
+# need it (without the library those tests are skipped, with the reason).
+.PHONY: setup-system
+setup-system:
+	@if $(PYTHON) -c 'import ctypes.util, sys; sys.exit(ctypes.util.find_library("udunits2") is None)'; then \
+		echo "the UDUNITS-2 C library is installed: tests/test_cf.py runs in full"; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+		apt-get update -qq && apt-get install -y -qq libudunits2-0; \
+	else \
+		echo "the UDUNITS-2 C library is missing; install it as root, e.g. sudo apt-get install libudunits2-0 (Debian, Ubuntu); see README.md" >&2; \
+		exit 1; \
+	fi
 
 demo: $(STAMP)
 	mkdir -p out

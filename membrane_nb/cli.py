@@ -1,4 +1,4 @@
-"""Command line: ``membrane-nb run | sweep | figures | movie | scenes | bench``; argparse only, the work is elsewhere.
+"""Command line: ``membrane-nb run | sweep | figures | movie | convert | scenes | bench``; argparse only.
 
 Exit statuses (docs/scenes.md): 0 done; 1 an output could not be written
 (nothing partial is left); 2 bad input or an output that is refused before
@@ -134,6 +134,19 @@ def _parser() -> argparse.ArgumentParser:
     m.add_argument("--no-arrows", action="store_true", help="no velocity arrows")
     _add_progress(m, "frames")
     m.add_argument("--force", action="store_true", help="overwrite an existing output file")
+    c = sub.add_parser(
+        "convert", help="a run file, a sweep.nc, a sweep's tree or a sweep.zarr in physical or model units (netCDF)"
+    )
+    c.add_argument("input", help="a run's netCDF file, a sweep's sweep.nc or sweep.zarr")
+    c.add_argument("-o", "--output", required=True, help="netCDF file to write")
+    c.add_argument(
+        "--units",
+        required=True,
+        choices=("physical", "model"),
+        help="physical: um, h, um/h, Pa, N/m, N s/m, N^2 s (a0 = 20 um, t0 = 36 s, f0 = 2e-6 N); "
+        "model: back from a physical copy",
+    )
+    c.add_argument("--force", action="store_true", help="overwrite an existing output file")
     b = sub.add_parser("bench", help="kernel throughput, and each path against LDM Euler (about a minute)")
     b.add_argument("--json", help="also write the results to this JSON file")
     w = sub.add_parser("sweep", help="run a parameter sweep into one labelled dataset (resumable)")
@@ -149,6 +162,13 @@ def _parser() -> argparse.ArgumentParser:
         default="netcdf",
         help="netcdf (default): point files combined into DIR/sweep.nc; zarr: every point written into "
         "DIR/sweep.zarr by the process that ran it (pip install 'membrane_nb[zarr]')",
+    )
+    w.add_argument(
+        "--zarr-format",
+        type=int,
+        choices=(2, 3),
+        help="with --format zarr: the store's Zarr format, 2 (read by zarr-python 2 and 3, xarray, GDAL, "
+        "netCDF-C) or 3 (zarr-python 3, xarray); default: an existing store's, else 2",
     )
     _add_progress(w, "points")
     w.add_argument(
@@ -243,6 +263,8 @@ def _run_claimed(args, scene, out: str, inputs: list) -> int:
     if args.continue_from is not None and Path(args.continue_from).is_dir():
         raise SceneError(f"--continue-from {args.continue_from}: is a folder; give a run's netCDF file")
     if args.continue_from is not None and not Path(args.continue_from).is_file():
+        if Path(args.continue_from).exists():
+            raise SceneError(f"--continue-from {args.continue_from}: is not a regular file; give a run's netCDF file")
         raise FileNotFoundError(f"--continue-from {args.continue_from}: no such file")
     require_observables(scene)
     if args.fresh:
@@ -312,6 +334,7 @@ def _sweep(args) -> int:
         force=args.force,
         checkpoint_every=args.checkpoint_every,
         fmt=args.format,
+        zarr_format=args.zarr_format,
     )
     n = 1
     for s in cfg.shape:
@@ -345,6 +368,17 @@ def _bench_claimed(args) -> int:
     if args.json:
         write_json(args.json, rows, {"paths": paths})
         print(f"wrote {args.json}")
+    return 0
+
+
+def _convert(args) -> int:
+    from .convert import check_output, convert_file
+    from .files import claim_output
+
+    check_output(args.output, args.input, force=True)  # the path and its folder, before the claim
+    with claim_output(args.output):  # from here to the rename, no other process writes this output
+        path, kind = convert_file(args.input, args.output, args.units, force=args.force)
+    print(f"wrote {path} ({kind}, {args.units} units)")
     return 0
 
 
@@ -449,7 +483,14 @@ def main(argv: list[str] | None = None) -> int:
     if argv is None and not isinstance(sys.stdout, _PipeSafe) and sys.stdout is not None:
         sys.stdout = _PipeSafe(sys.stdout)
     args = _parser().parse_args(argv)
-    commands = {"run": _run, "sweep": _sweep, "bench": _bench, "figures": _figures, "movie": _movie}
+    commands = {
+        "run": _run,
+        "sweep": _sweep,
+        "bench": _bench,
+        "figures": _figures,
+        "movie": _movie,
+        "convert": _convert,
+    }
     try:
         with _signals_as_interrupts(restore=argv is not None):
             from .engine import DivergenceError

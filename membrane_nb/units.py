@@ -43,6 +43,7 @@ TRACTION_PA = F0_N / (A0_UM * 1e-6) ** 2  # f0 over a0^2 in Pa (5000)
 
 UNITS_SYSTEM = "units_system"  # global attribute: "model" or "physical"
 MODEL, PHYSICAL = "model", "physical"
+ROUND_TRIP = "units_round_trip"  # global attribute of what to_model converted back: not the run's bits
 
 
 class UnitsError(SceneError):
@@ -89,14 +90,63 @@ def model_units(attrs: dict) -> str | None:
     return None
 
 
-def to_physical(ds: xr.Dataset) -> xr.Dataset:
-    """A copy of a run or sweep dataset in physical units, with UDUNITS ``units`` attributes.
+def is_traction(name: str) -> bool:
+    """True for a traction variable (``traction``) or a traction statistic (``traction_mean``, ``traction_std``).
+
+    Their ``f0`` is a force per cell, which :func:`to_physical` reports as a stress over a0^2 (Pa),
+    not as a force (N). Every other ``f0`` quantity (the drive ``F0``) is a force.
+
+    Examples
+    --------
+    >>> is_traction("traction"), is_traction("traction_std"), is_traction("F0")
+    (True, True, False)
+    """
+    return name == "traction" or name.startswith("traction_")
+
+
+def _dataset_to_physical(ds: xr.Dataset) -> xr.Dataset:
+    out = ds.copy()
+    for name in list(out.variables):
+        var = out[name]
+        mu = model_units(var.attrs)
+        if mu is None or name in ("bond_cell",):
+            continue
+        traction = is_traction(str(name))
+        if not (traction and mu == "f0") and mu not in CONVERSIONS:
+            continue
+        factor, phys = convert(1.0, mu, traction=traction)
+        attrs = {k: v for k, v in var.attrs.items() if k != "model_units"}
+        attrs.update(units=phys, converted_from_model_units=mu)
+        values = var.values * factor
+        if name in out.coords:
+            out = out.assign_coords({name: (var.dims, values, attrs)})
+        else:
+            out[name] = (var.dims, values, attrs)
+        # the stored layout (chunks, fill value) is kept; a stored integer type is not: the values are floats now
+        out[name].encoding = {k: v for k, v in var.encoding.items() if k != "dtype" or values.dtype == var.dtype}
+    out.attrs[UNITS_SYSTEM] = PHYSICAL
+    out.attrs["physical_units"] = (
+        f"a0 = {A0_UM:g} um, t0 = {T0_S:g} s, f0 = {F0_N:g} N; traction over a0^2 (1 f0 = {TRACTION_PA:g} Pa)"
+    )
+    if "units_note" in out.attrs:
+        out.attrs["units_note"] = (
+            "values are in physical units (units holds UDUNITS strings), converted from model units by "
+            "membrane_nb.units.to_physical; converted_from_model_units names each variable's model unit"
+        )
+    return out
+
+
+def to_physical(data: xr.Dataset | xr.DataTree) -> xr.Dataset | xr.DataTree:
+    """A copy of a run or sweep dataset (or a sweep's tree) in physical units, with UDUNITS ``units`` attributes.
 
     Variables and coordinates in a0, t0, f0, a0/t0, f0/a0, f0 t0/a0 and f0^2 t0 (their
-    ``model_units``, see :func:`model_units`) are converted; tractions become Pa over a0^2;
-    dimensionless ones are left alone. A converted variable loses ``model_units`` (its values
-    are no longer in model units) and records it as ``converted_from_model_units``; the global
-    attribute ``physical_units`` records the conversion. Converting twice changes nothing.
+    ``model_units``, see :func:`model_units`) are converted; tractions and their statistics
+    (:func:`is_traction`) become Pa over a0^2; dimensionless ones are left alone. A converted
+    variable loses ``model_units`` (its values are no longer in model units) and records it as
+    ``converted_from_model_units``; the global attribute ``physical_units`` records the
+    conversion. Converting twice changes nothing. A tree (``open_sweep`` of a sweep over N) is
+    converted node by node, its structure kept. ``membrane-nb convert IN -o OUT --units
+    physical`` does the same for a file.
 
     Examples
     --------
@@ -112,32 +162,9 @@ def to_physical(ds: xr.Dataset) -> xr.Dataset:
     >>> phys.t_row_velocity.values.tolist(), phys.t_row_velocity.attrs["units"]  # t = 100 and 500 t0 of 36 s
     ([1.0, 5.0], 'h')
     """
-    out = ds.copy()
-    for name in list(out.variables):
-        var = out[name]
-        mu = model_units(var.attrs)
-        if mu is None or name in ("bond_cell",):
-            continue
-        traction = name == "traction"
-        if not (traction and mu == "f0") and mu not in CONVERSIONS:
-            continue
-        factor, phys = convert(1.0, mu, traction=traction)
-        attrs = {k: v for k, v in var.attrs.items() if k != "model_units"}
-        attrs.update(units=phys, converted_from_model_units=mu)
-        if name in out.coords:
-            out = out.assign_coords({name: (var.dims, var.values * factor, attrs)})
-        else:
-            out[name] = (var.dims, var.values * factor, attrs)
-    out.attrs[UNITS_SYSTEM] = PHYSICAL
-    out.attrs["physical_units"] = (
-        f"a0 = {A0_UM:g} um, t0 = {T0_S:g} s, f0 = {F0_N:g} N; traction over a0^2 (1 f0 = {TRACTION_PA:g} Pa)"
-    )
-    if "units_note" in out.attrs:
-        out.attrs["units_note"] = (
-            "values are in physical units (units holds UDUNITS strings), converted from model units by "
-            "membrane_nb.units.to_physical; converted_from_model_units names each variable's model unit"
-        )
-    return out
+    if isinstance(data, xr.DataTree):
+        return data.map_over_datasets(_dataset_to_physical)
+    return _dataset_to_physical(data)
 
 
 def _nodes(data):
@@ -185,7 +212,7 @@ def require_model_units(data: xr.Dataset | xr.DataTree, what: str, hint: str = "
 
 def _factor(name: str, mu: str, phys: str) -> float:
     """The factor :func:`to_physical` multiplied by to turn model unit ``mu`` into ``phys``."""
-    if mu == "f0" and phys == "Pa":
+    if mu == "f0" and phys == "Pa":  # a traction or a traction statistic (is_traction)
         return TRACTION_PA
     factor, unit = convert(1.0, mu)
     if unit != phys:
@@ -214,6 +241,10 @@ def _dataset_to_model(ds: xr.Dataset) -> xr.Dataset:
 
         out.attrs.pop("physical_units", None)
         out.attrs[UNITS_SYSTEM] = MODEL
+        out.attrs[ROUND_TRIP] = (
+            "converted back from physical units by membrane_nb.units.to_model: values may differ from the "
+            "run's in the last bit"
+        )
         if "units_note" in out.attrs:
             out.attrs["units_note"] = MODEL_UNITS_NOTE
     return out

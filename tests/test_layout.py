@@ -48,11 +48,14 @@ ALLOWED = {
         "sweep",
         "units",
     },
+    # membrane-nb convert: a file of the package in physical or model units
+    "convert": {"files", "io", "params", "sweep", "units"},
     "bench": {"cuda", "dynamics", "files", "kernels", "lattice", "model", "scene", "state", "threads"},
     "cli": {
         "api",
         "bench",
         "checkpoint",
+        "convert",
         "engine",
         "figures",
         "files",
