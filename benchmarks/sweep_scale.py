@@ -180,7 +180,8 @@ print(json.dumps({"open_s": t_open, "open_bytes": r_open, "sel_s": t_sel, "sel_b
 
 def zarr(folder: Path, points: int) -> None:
     out = folder / f"big{points}-zarr"
-    if not (out / "sweep.zarr" / "zarr.json").exists():  # kept with --dir: measure again without rerunning
+    kept = any((out / "sweep.zarr" / name).exists() for name in ("zarr.json", ".zgroup"))  # format 3 or 2
+    if not kept:  # kept with --dir: measure again without rerunning
         out = _big_sweep(folder, points, "zarr")
     store = out / "sweep.zarr"
     warm = folder / "warm"

@@ -149,7 +149,7 @@ def test_the_combine_holds_about_one_point_in_memory(tmp_path):
 
 def test_zarr_store_equals_the_netcdf_sweep_is_chunked_by_point_and_reads_lazily(tiny):
     cfg, tmp = tiny
-    path = run_sweep(cfg, tmp / "zarr", progress=False, fmt="zarr")
+    path = run_sweep(cfg, tmp / "zarr", progress=False, fmt="zarr", zarr_format=3)  # format 2: test_zarr_format.py
     assert path == tmp / "zarr" / "sweep.zarr" and not list((tmp / "zarr").glob("point-*.nc"))
     with xr.open_zarr(path) as z, xr.open_dataset(tmp / "nc" / "sweep.nc") as n:
         assert z.point_done.values.all()

@@ -291,6 +291,7 @@ def run_sweep(
     force: bool = False,
     checkpoint_every: float | None = None,
     fmt: str = "netcdf",
+    zarr_format: int | None = None,
 ) -> Path:
     r"""Run every unfinished point of a sweep and write ``out_dir/sweep.nc`` (or ``out_dir/sweep.zarr``).
 
@@ -326,6 +327,11 @@ def run_sweep(
         ``membrane_nb.sweep.combine``). ``zarr``: every point written into its region of
         ``sweep.zarr`` by the process that ran it (``membrane_nb.sweep.zarrstore``), no point
         files.
+    zarr_format : {2, 3}, optional
+        With ``fmt="zarr"``: the store's Zarr format. By default, an existing store's, else 2
+        (``membrane_nb.sweep.zarrstore.DEFAULT_ZARR_FORMAT``: the format zarr-python 2, GDAL and
+        netCDF-C read too). A store of the other format is refused unless ``force`` (which
+        replaces it).
 
     Returns
     -------
@@ -334,7 +340,8 @@ def run_sweep(
     Raises
     ------
     FileExistsError
-        ``out_dir/sweep.nc`` belongs to a different sweep and ``force`` is false.
+        ``out_dir/sweep.nc`` belongs to a different sweep and ``force`` is false (or
+        ``sweep.zarr`` does, or is of another ``zarr_format``).
     DivergenceError
         Points diverged; the message names the first (and how many more). The other points
         all ran first. Like an interruption, it carries ``sweep_note``: how many points are
@@ -367,6 +374,10 @@ def run_sweep(
         raise SceneError("--workers and --scheduler: give one, not both")
     if workers is not None and workers < 1:
         raise SceneError(f"--workers: must be an integer >= 1, got {workers}")
+    if zarr_format is not None and zarr_format not in zarrstore.ZARR_FORMATS:
+        raise SceneError(f"--zarr-format: must be 2 or 3, got {zarr_format!r}")
+    if zarr_format is not None and fmt != "zarr":
+        raise SceneError("--zarr-format: only with --format zarr")
     if fmt == "zarr":
         zarrstore.require_zarr()
     out_dir = Path(out_dir)
@@ -375,10 +386,12 @@ def run_sweep(
     if store is None:
         _check_existing(cfg, out_dir, pts, force)
     else:
-        zarrstore.check_store(cfg, store, out_dir, force)
+        zarr_format = zarrstore.check_store(cfg, store, out_dir, force, zarr_format)
     client = _connect(scheduler) if scheduler is not None else None  # before anything is created
     try:
         pending = _pending(out_dir, pts, cfg, store)
+        if store is not None:  # in its format, before any point: every writer writes in the store's
+            zarrstore.create_store(store, out_dir, zarr_format)
     except BaseException:
         if client is not None:
             client.close()
@@ -394,7 +407,8 @@ def run_sweep(
             _run_serial(busy, wait=True, **run)  # points another process was running
         if failures:
             p, exc = failures[0]
-            more = f" (and {len(failures) - 1} more points diverged)" if len(failures) > 1 else ""
+            others = len(failures) - 1
+            more = f" (and {others} more point{'s' if others > 1 else ''} diverged)" if others else ""
             raise type(exc)(f"{p.label}: {exc}{more}")
     except BaseException as exc:
         n = len(zarrstore.done(cfg, store, out_dir)) if store is not None else _n_complete(out_dir, pts)

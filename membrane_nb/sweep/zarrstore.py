@@ -19,6 +19,14 @@ two sweeps into one folder) write disjoint chunks and never the same one.
 - At the end the driver writes the tree's root (the variables collected over
   ``N``) and consolidates the metadata, so ``xr.open_zarr`` reads one file to open.
 
+Zarr format 2 (the default, ``--zarr-format 2``) or 3. The driver creates the store's root
+group in the chosen format before any point runs; every writer (a dask worker too) then writes in
+the store's format. The two differ in their strings only: format 3 has variable-length strings;
+format 2 has fixed-width UTF-8 bytes with the attribute ``_Encoding = "utf-8"``, which xarray decodes
+back to ``str`` (the dtype ``sweep.nc`` gives) and netCDF-C (4.9.1 and later) reads as strings (it
+reads no variable-length or ``<U`` string array). The width of a per-point string that is not known
+before the points run (``integrator``, ``dt_auto``) is :data:`STR_BYTES`.
+
 Needs the optional extra ``membrane_nb[zarr]`` (zarr and dask).
 """
 
@@ -35,10 +43,19 @@ import numpy as np
 import xarray as xr
 
 from ..files import file_lock
+from ..units import UnitsError, require_model_units
+from .grid import points
 from .layout import LOCK_DIR, STATIC, group_coords, group_dims, group_of, groups, region
 
 STORE = "sweep.zarr"
 DONE = "point_done"
+ZARR_FORMATS = (2, 3)
+# the format the widest set of readers opens (docs/sweeps.md: zarr-python 2, GDAL 3.6 and netCDF-C
+# read format 2 only)
+DEFAULT_ZARR_FORMAT = 2
+# format 2: the width, in UTF-8 bytes, of a per-point string whose values are not known before the
+# points run (integrator, dt_auto: a line of about 230 characters); longer is refused, never cut
+STR_BYTES = 512
 _DONE_ATTRS = {"units": "1", "long_name": "1 when the grid point's region is complete (resume marks)"}
 
 
@@ -76,15 +93,66 @@ def _vlen_strings(ds: xr.Dataset) -> xr.Dataset:
     return ds.assign({n: v.astype(object) for n, v in ds.data_vars.items() if v.dtype.kind in "US"})
 
 
+def _utf8(values) -> np.ndarray:
+    """Strings (str, object or bytes) as UTF-8 bytes (``numpy.bytes_``, as wide as the longest)."""
+    a = np.asarray(values)
+    if a.dtype.kind == "S":
+        return a
+    return np.char.encode(a.astype(str), "utf-8")
+
+
+def _fixed_strings(ds: xr.Dataset, widths: dict[str, int] | None = None) -> xr.Dataset:
+    """Labels as fixed-width UTF-8 bytes marked ``_Encoding`` (Zarr format 2: what netCDF-C reads).
+
+    ``widths`` gives a variable's width in bytes; by default it is its longest value's (at least 1).
+    """
+    widths = widths or {}
+
+    def fixed(name, v):
+        data = _utf8(v.values)
+        width = max(widths.get(name, 0), data.dtype.itemsize, 1)
+        return xr.Variable(v.dims, data.astype(f"S{width}"), {**v.attrs, "_Encoding": "utf-8"})
+
+    ds = ds.assign_coords({n: fixed(n, c) for n, c in ds.coords.items() if c.dtype.kind in "OUST"})
+    return ds.assign({n: fixed(n, v) for n, v in ds.data_vars.items() if v.dtype.kind in "OUST"})
+
+
+def _strings(ds: xr.Dataset, zarr_format: int, widths: dict[str, int] | None = None) -> xr.Dataset:
+    return _fixed_strings(ds, widths) if zarr_format == 2 else _vlen_strings(ds)
+
+
+def _codecs(ds: xr.Dataset, zarr_format: int) -> dict[str, dict]:
+    """Format 2: zstd, format 3's default codec (zarr-python's default for format 2 is Blosc)."""
+    if zarr_format != 2:
+        return {}
+    import numcodecs
+
+    return {n: {"compressors": [numcodecs.Zstd(level=0)]} for n in ds.variables}
+
+
 def is_sweep_store(path: Path) -> bool:
-    return (path / "zarr.json").is_file() or (path / ".zgroup").is_file()
+    return store_format(path) is not None
+
+
+def store_format(path: Path) -> int | None:
+    """The Zarr format of the store at ``path`` (2 or 3), or None when it is not a Zarr store."""
+    if (path / "zarr.json").is_file():
+        return 3
+    if (path / ".zgroup").is_file():
+        return 2
+    return None
+
+
+def _format_of(store: Path) -> int:
+    """The format to write ``store`` in: its own, or the default for a store not created yet."""
+    return store_format(store) or DEFAULT_ZARR_FORMAT
 
 
 def _group_path(store: Path, group: str) -> Path:
     return store / group if group else store
 
 
-def _template(cfg, group, point_ds: xr.Dataset) -> tuple[xr.Dataset, dict]:
+def _template(cfg, group, point_ds: xr.Dataset, zarr_format: int) -> tuple[xr.Dataset, dict]:
     """The group's dataset at full shape: dask arrays (not written) for the large variables."""
     import dask.array as da
 
@@ -93,7 +161,7 @@ def _template(cfg, group, point_ds: xr.Dataset) -> tuple[xr.Dataset, dict]:
     coords = group_coords(cfg, group)
     gdims = group_dims(cfg)
     shape = tuple(coords.sizes[d] for d in gdims)
-    data_vars, encoding = {}, {}
+    data_vars, encoding, widths = {}, {}, {}
     for name, var in point_ds.data_vars.items():
         if name in STATIC:
             data_vars[name] = var.variable
@@ -102,6 +170,10 @@ def _template(cfg, group, point_ds: xr.Dataset) -> tuple[xr.Dataset, dict]:
         chunks = (1,) * len(gdims) + own
         if var.dtype.kind in "OUS":
             data = np.full(shape + own, "", dtype=object)
+            if name == "point_key":  # every point's is known: as wide as the longest
+                widths[name] = max(len(p.key.encode()) for p in points(cfg))
+            else:
+                widths[name] = max(STR_BYTES, 2 * _utf8(var.values).dtype.itemsize)
         elif var.dtype.kind in "biu" and all(d in gdims for d in var.dims):
             data = np.zeros(shape + own, dtype=var.dtype)
         elif all(d in gdims for d in var.dims):
@@ -113,7 +185,9 @@ def _template(cfg, group, point_ds: xr.Dataset) -> tuple[xr.Dataset, dict]:
     data_vars[DONE] = xr.Variable(gdims, np.zeros(shape, dtype=np.int8), _DONE_ATTRS)
     encoding[DONE] = {"chunks": (1,) * len(gdims)}
     run_coords = {n: c for n, c in point_ds.coords.items() if not set(c.dims) & set(gdims)}
-    ds = _vlen_strings(xr.Dataset(data_vars, coords={**run_coords, **coords.coords}))
+    ds = _strings(xr.Dataset(data_vars, coords={**run_coords, **coords.coords}), zarr_format, widths)
+    for name, codec in _codecs(ds, zarr_format).items():
+        encoding.setdefault(name, {}).update(codec)
     ds.attrs.update(sweep_attrs(cfg, point_ds.attrs, group.name, into=STORE))
     ds.attrs.update(group.values)
     ds.attrs["sweep_points_sha256"] = fingerprint(cfg)
@@ -138,9 +212,23 @@ def write_point(cfg, point, point_ds: xr.Dataset, store: Path, out_dir: Path) ->
     for name, var in point_ds.data_vars.items():
         if name in STATIC:
             continue
+        arr = target.arrays[name]
         index = tuple(where.get(d, slice(None)) for d in var.dims) or ...  # a 0-d variable: ...
-        values = var.values.astype(object) if var.dtype.kind in "US" else np.require(var.values, requirements="C")
-        puts.append((target.arrays[name], index, values))
+        if arr.dtype.kind == "S":  # format 2: fixed-width UTF-8
+            values = _utf8(var.values)
+            if values.dtype.itemsize > arr.dtype.itemsize:
+                from ..params import SceneError
+
+                raise SceneError(
+                    f"{point.label}: {name} is {values.dtype.itemsize} bytes in UTF-8, more than the "
+                    f"{arr.dtype.itemsize} of the store's {name} (Zarr format 2); use --zarr-format 3"
+                )
+            values = np.require(values.astype(arr.dtype), requirements="C")
+        elif var.dtype.kind in "US":
+            values = var.values.astype(object)
+        else:
+            values = np.require(var.values, requirements="C")
+        puts.append((arr, index, values))
     done = (target.arrays[DONE], _cell(cfg, point), np.int8(1))
     try:
         asyncio.get_running_loop()
@@ -161,8 +249,13 @@ async def _put_all(puts) -> None:
 def _equal(a, b) -> bool:
     a, b = np.asarray(a), np.asarray(b)
     if a.dtype.kind in "OUST" or b.dtype.kind in "OUST":
-        return a.shape == b.shape and [str(x) for x in a.ravel()] == [str(x) for x in b.ravel()]
+        return a.shape == b.shape and [_text(x) for x in a.ravel()] == [_text(x) for x in b.ravel()]
     return np.array_equal(a, b)
+
+
+def _text(x) -> str:
+    """A label as text: format 2 stores UTF-8 bytes."""
+    return x.decode("utf-8") if isinstance(x, bytes) else str(x)
 
 
 _LOOPS = threading.local()
@@ -217,9 +310,18 @@ def _create_template(cfg, group, point_ds: xr.Dataset, store: Path, out_dir: Pat
     with file_lock(out_dir / LOCK_DIR / f"template-{group.name or 'root'}.lock"):
         if marker.exists():
             return
-        ds, encoding = _template(cfg, group, point_ds)
+        zarr_format = _format_of(store)
+        ds, encoding = _template(cfg, group, point_ds, zarr_format)
         with _quiet():
-            ds.to_zarr(store, group=group.name or None, mode="w", compute=False, encoding=encoding, consolidated=False)
+            ds.to_zarr(
+                store,
+                group=group.name or None,
+                mode="w",
+                compute=False,
+                encoding=encoding,
+                consolidated=False,
+                zarr_format=zarr_format,
+            )
         marker.touch()
 
 
@@ -253,19 +355,33 @@ def done(cfg, store: Path, out_dir: Path) -> set[str]:
     return keys
 
 
-def check_store(cfg, store: Path, out_dir: Path, force: bool) -> None:
+def check_store(cfg, store: Path, out_dir: Path, force: bool, zarr_format: int | None = None) -> int:
     """Refuse a store that holds another sweep (without ``force``); with ``force``, replace it.
 
     A store is this sweep's when each group it has a template of has this sweep's grid
     coordinates, only this sweep's point keys, and this sweep's fingerprint (the hash of all its
     point keys, which hash the points' resolved scenes).
+
+    ``zarr_format`` is the format asked for; None: the existing store's, else
+    :data:`DEFAULT_ZARR_FORMAT`. A store of the other format is refused without ``force`` (its
+    points are kept), and replaced with it; one that holds no point yet is replaced.
+
+    Returns the format to write the store in.
     """
+    asked = zarr_format
     if not store.exists():
         for g in groups(cfg):  # left by a store removed by hand: its templates are gone with it
             _marker(out_dir, g.name).unlink(missing_ok=True)
-        return
+        return asked or DEFAULT_ZARR_FORMAT
     if not (store.is_dir() and (is_sweep_store(store) or not any(store.iterdir()))):
         raise FileExistsError(f"{store}: exists and is not a Zarr store; remove it or use another folder")
+    has = store_format(store)
+    if asked is not None and has is not None and has != asked:
+        if force or not any(_marker(out_dir, g.name).exists() for g in groups(cfg)):
+            _remove(cfg, store, out_dir)
+            return asked
+        raise FileExistsError(_other_format(store, has, asked))
+    zarr_format = has or asked or DEFAULT_ZARR_FORMAT
     gs = groups(cfg)
     keys = {p.key for g in gs for p in g.points}
     same = True
@@ -274,20 +390,51 @@ def check_store(cfg, store: Path, out_dir: Path, force: bool) -> None:
             continue
         try:
             with xr.open_zarr(store, group=g.name or None, consolidated=False) as ds:
+                # a physical-units copy written over the store is not this sweep's, whatever its points say
+                require_model_units(ds, str(store), "a sweep's store stays in model units (convert a copy instead)")
                 want = group_coords(cfg, g)
                 for c in want.coords:
                     same = same and c in ds.coords and np.array_equal(ds[c].values, want[c].values)
                 stored = {str(k) for k in np.asarray(ds["point_key"].values).ravel() if str(k)}
                 same = same and stored <= keys and ds.attrs.get("sweep_points_sha256") == fingerprint(cfg)
+        except UnitsError:
+            raise
         except (OSError, KeyError, ValueError, FileNotFoundError):
             same = False
     if same:
-        return
+        return zarr_format
     if not force:
         raise FileExistsError(f"{store}: holds a different sweep (other grid points); pass --force to replace it")
+    _remove(cfg, store, out_dir)
+    return asked or DEFAULT_ZARR_FORMAT
+
+
+def _other_format(store: Path, has: int, asked: int) -> str:
+    return (
+        f"{store}: is Zarr format {has}, not {asked}; rerun with --zarr-format {has} (or without "
+        f"--zarr-format) to resume it, or pass --force to replace it"
+    )
+
+
+def _remove(cfg, store: Path, out_dir: Path) -> None:
     shutil.rmtree(store)
     for g in groups(cfg):
         _marker(out_dir, g.name).unlink(missing_ok=True)
+
+
+def create_store(store: Path, out_dir: Path, zarr_format: int) -> None:
+    """Create the store's root group in ``zarr_format`` unless it exists (in it: else refused).
+
+    Run by the driver before any point, so that every writer writes the store in its format.
+    """
+    import zarr
+
+    with file_lock(out_dir / LOCK_DIR / "store.lock"):
+        has = store_format(store)
+        if has is None:
+            zarr.open_group(str(store), mode="a", zarr_format=zarr_format)
+        elif has != zarr_format:  # another sweep created it meanwhile
+            raise FileExistsError(_other_format(store, has, zarr_format))
 
 
 def fingerprint(cfg) -> str:
@@ -305,6 +452,7 @@ def finish(cfg, store: Path) -> Path:
     from .combine import collected
 
     gs = groups(cfg)
+    zarr_format = _format_of(store)
     with _quiet():
         if gs[0].name:
             parts = [xr.open_zarr(store, group=g.name, consolidated=False).drop_vars(DONE) for g in gs]
@@ -313,6 +461,9 @@ def finish(cfg, store: Path) -> Path:
             finally:
                 for ds in parts:
                     ds.close()
-            _vlen_strings(root).to_zarr(store, mode="a", consolidated=False)
+            root = _strings(root, zarr_format)
+            root.to_zarr(
+                store, mode="a", consolidated=False, zarr_format=zarr_format, encoding=_codecs(root, zarr_format)
+            )
         zarr.consolidate_metadata(str(store))
     return store
