@@ -1,4 +1,4 @@
-"""Slow, obvious NumPy versions of the engine's physics, written from MODEL.md.
+"""Slow, obvious NumPy versions of the engine's physics, written from docs/model.md.
 
 Nothing here imports the kernels: positions are absolute, the bond list is
 built by a brute-force neighbour search, forces are accumulated with

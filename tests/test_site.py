@@ -4,6 +4,9 @@
 - ``make docs``' build (Sphinx, warnings as errors) succeeds, has every page, and every link
   from one page of the site to another, or to an anchor, leads somewhere (external links are not
   fetched).
+- Every file name in the prose of a page (``params.py``, ``sweeps/tiny.yaml``, in backticks or
+  not) names a file of the repository, one that a command of the page writes, or one of the short
+  list ``NOT_IN_THE_REPOSITORY`` (each with its reason): no page cites a file a reader cannot open.
 - Every ``python`` and ``sh`` block of the guides runs, as ``tests/guides.py`` runs it, unless the
   guide marks it as not runnable with a reason.
 """
@@ -11,10 +14,12 @@
 from __future__ import annotations
 
 import doctest
+import fnmatch
 import html.parser
 import importlib
 import importlib.util
 import pkgutil
+import re
 import subprocess
 import sys
 import urllib.parse
@@ -149,6 +154,119 @@ def _parse(path: Path) -> _Links:
     p = _Links()
     p.feed(path.read_text(errors="replace"))
     return p
+
+
+# Names a page's prose may give although no such file is in the repository. A key with a "/" is
+# matched (fnmatch) against the whole name, one without against its last part, so "sweep.nc"
+# covers tiny/sweep.nc and DIR/sweep.nc.
+NOT_IN_THE_REPOSITORY = {
+    "out/demo.nc": "written by `make demo`, as the README says",
+    "docs/_build/html/index.html": "the site that `make docs` builds",
+    "sweep.nc": "written by `membrane-nb sweep ... -o DIR` into DIR, whatever the folder is called",
+    "sweep.zarr": "written by `membrane-nb sweep ... -o DIR --format zarr` into DIR",
+    "point-*.nc": "the point files `membrane-nb sweep ... -o DIR` writes into DIR",
+    "tiny_rows0-4_row_velocity_t4.png": "docs/sweeps.md's example of the names `membrane-nb figures` gives",
+    "RUN.nc": "a placeholder for the reader's run file, as the command-line help writes one",
+    "SWEEP.yaml": "a placeholder for the reader's sweep file, as the command-line help writes one",
+}
+# a file name: a path of word characters, dots and dashes (globs allowed) ending in a known suffix
+FILE_NAME = re.compile(
+    r"(?<![\w./~-])(/?(?:[\w.~-]+/)*[\w*-][\w.*-]*"
+    r"\.(?:md|rst|py|ipynb|yaml|yml|toml|json|cfg|ini|txt|csv|nc|zarr|npz|png|gif|mp4|html|sh))(?![\w/-])"
+)
+
+
+def _repository_files() -> list[str]:
+    """Every file and folder of the checkout, relative to its root (tracked, or new and not ignored)."""
+    p = subprocess.run(
+        ["git", "ls-files", "--cached", "--others", "--exclude-standard"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
+    if p.returncode == 0:
+        files = set(p.stdout.splitlines())
+    else:  # not a git checkout: every file but the ignored folders
+        skip = {".git", ".venv", "out", "_build", "build", "dist", "__pycache__", ".pytest_cache", ".ruff_cache"}
+        files = {
+            f.relative_to(ROOT).as_posix()
+            for f in ROOT.rglob("*")
+            if f.is_file() and not skip & set(f.relative_to(ROOT).parts)
+        }
+    return sorted(files | {str(Path(f).parent.as_posix()) for f in files})  # with their folders (Zarr stores)
+
+
+def prose_file_names(page: Path) -> tuple[list[tuple[int, str, str]], str]:
+    """The file names of ``page``'s prose as (line, name, the line), and the text of its code.
+
+    Code is what the reader does not read as prose: fenced blocks, and HTML comments such as
+    ``<!-- as file: ldm.yaml -->``, which write a file.
+    """
+    names, code, fence = [], [], None
+    for i, line in enumerate(page.read_text().splitlines(), 1):
+        stripped = line.lstrip()
+        if fence is None and stripped.startswith(("```", "~~~")):
+            fence = stripped[:3]
+        elif fence is not None and stripped.startswith(fence):
+            fence = None
+        elif fence is not None or stripped.startswith("<!--"):
+            code.append(line)
+        else:
+            names += [(i, m.group(1), line) for m in FILE_NAME.finditer(line)]
+    return names, "\n".join(code)
+
+
+def _file_name_problem(page: Path, name: str, line: str, code: str, files: list[str]) -> str | None:
+    """Why ``name``, given in ``line`` of ``page``'s prose, names no file a reader can open; None if it does."""
+    if name.startswith(("/", "~")):
+        return "an absolute path: a file of this machine, not of the repository"
+    for base in (page.parent, ROOT):
+        target = (base / name).resolve()
+        if target.is_relative_to(ROOT) and target.exists():
+            return None
+    if any(fnmatch.fnmatchcase(f, name) or fnmatch.fnmatchcase(f, "*/" + name) for f in files):
+        return None  # a file of the repository, given with the end of its path (params.py, kernels/bonds.py)
+    if re.search(rf"(?<![\w./-]){re.escape(name)}(?![\w-])", code):
+        return None  # written or used by the page's own commands (-o ldm.nc, <!-- as file: ldm.yaml -->)
+    if re.search(rf"(?:-o|--output)\s+{re.escape(name)}(?![\w-])", line):
+        return None  # the output of the command the prose shows (membrane-nb movie RUN.nc -o sheet.gif)
+    if any(fnmatch.fnmatchcase(name if "/" in key else name.rsplit("/", 1)[-1], key) for key in NOT_IN_THE_REPOSITORY):
+        return None
+    return "no such file in the repository, and no command of the page writes it"
+
+
+# the pages of the site with prose of their own; CHANGELOG.md is a history, which names files as they
+# were called then and the reader's files of earlier tutorials
+PROSE_PAGES = ("README.md",) + tuple(
+    p.relative_to(ROOT).as_posix() for p in sorted((ROOT / "docs").glob("*.md")) if p.name != "CHANGELOG.md"
+)
+
+
+def test_every_file_name_in_the_pages_prose_exists():
+    files = _repository_files()
+    problems = []
+    for rel in PROSE_PAGES:
+        page = ROOT / rel
+        names, code = prose_file_names(page)
+        for i, name, line in names:
+            why = _file_name_problem(page, name, line, code, files)
+            if why:
+                problems.append(f"{rel}:{i}: {name}: {why}")
+    assert not problems, "\n".join(problems)
+
+
+def test_the_prose_file_name_check_catches_a_missing_file(tmp_path):
+    page = tmp_path / "page.md"
+    page.write_text(
+        "As `MODEL.md` and seed/paper.txt say, `params.py` and sweeps/tiny.yaml hold it.\n"
+        "<!-- as file: mine.yaml -->\n```yaml\nmodel: {N: 8}\n```\n"
+        "`membrane-nb run mine.yaml -o mine.nc`, `membrane-nb movie mine.nc -o sheet.gif`, DIR/sweep.nc, other.yaml.\n"
+        f"Outside: ../shared/MODEL.md and `{ROOT}/README.md`; inside: ../{ROOT.name}/README.md.\n"
+    )
+    names, code = prose_file_names(page)
+    files = _repository_files()
+    missing = [name for _, name, line in names if _file_name_problem(page, name, line, code, files)]
+    assert missing == ["MODEL.md", "seed/paper.txt", "other.yaml", "../shared/MODEL.md", f"{ROOT}/README.md"], missing
 
 
 @pytest.mark.parametrize("page", guides.PAGES)
