@@ -161,6 +161,8 @@ def _parse(path: Path) -> _Links:
 # covers tiny/sweep.nc and DIR/sweep.nc.
 NOT_IN_THE_REPOSITORY = {
     "out/demo.nc": "written by `make demo`, as the README says",
+    "out/reproduction_numbers.txt": "written by `make reproduce` (docs/reproduction.md says so)",
+    "out/mutants.json": "written by `make mutants` (docs/testing.md says so)",
     "docs/_build/html/index.html": "the site that `make docs` builds",
     "sweep.nc": "written by `membrane-nb sweep ... -o DIR` into DIR, whatever the folder is called",
     "sweep.zarr": "written by `membrane-nb sweep ... -o DIR --format zarr` into DIR",
@@ -222,7 +224,8 @@ def _file_name_problem(page: Path, name: str, line: str, code: str, files: list[
         return "an absolute path: a file of this machine, not of the repository"
     for base in (page.parent, ROOT):
         target = (base / name).resolve()
-        if target.is_relative_to(ROOT) and target.exists():
+        # a file of the repository: tracked, not merely present here (out/ exists only after make reproduce)
+        if target.is_relative_to(ROOT) and (target == ROOT or target.relative_to(ROOT).as_posix() in files):
             return None
     if any(fnmatch.fnmatchcase(f, name) or fnmatch.fnmatchcase(f, "*/" + name) for f in files):
         return None  # a file of the repository, given with the end of its path (params.py, kernels/bonds.py)
