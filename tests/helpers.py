@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numba
 import numpy as np
+import xarray as xr
 
 from membrane_nb.engine import Ensemble
 from membrane_nb.kernels._jit import kernel_errstate
@@ -48,3 +51,22 @@ def engine_normals(ens: Ensemble, r: int, step: int) -> np.ndarray:
     with kernel_errstate():
         fill_normal_pairs(ens.keys[r], step * N * N, out)
     return out
+
+
+def assert_files_equal(a: Path, b: Path, exact: bool = True) -> None:
+    """Every variable and coordinate of two run files equal, with the same dtypes and shapes.
+
+    Bit for bit, or, without ``exact``, floats to rtol 1e-12 (a copy that went through physical
+    units and back); strings always exactly.
+    """
+    with xr.open_dataset(a) as x, xr.open_dataset(b) as y:
+        assert set(x.variables) == set(y.variables)
+        for k in x.variables:
+            u, v = x[k].values, y[k].values
+            assert u.dtype == v.dtype and u.shape == v.shape, k
+            if u.dtype.kind in "OUS":
+                assert (u == v).all(), k
+            elif exact:
+                assert u.tobytes() == v.tobytes(), k
+            else:
+                np.testing.assert_allclose(u, v, rtol=1e-12, atol=0, err_msg=k)

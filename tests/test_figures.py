@@ -18,22 +18,8 @@ from membrane_nb.io import write_netcdf
 matplotlib.use("Agg")
 
 
-def test_every_panel_is_drawn(tmp_path):
-    ds = membrane_nb.run(
-        {
-            "model": {"N": 16, "delta": 0.2},
-            "run": {"t_end": 20.0, "dt": 0.1, "realizations": 2},
-            "observe": {
-                "row_velocity": {"times": [10.0, 20.0]},
-                "order_parameter": {"every": 2.0},
-                "traction": {"layers": [3, 4], "times": [20.0]},
-                "velocity_correlation": {"rows": [4, 12], "times": [20.0], "max_lag": 5},
-                "snapshot": {"times": [20.0]},
-            },
-        }
-    )
-    path = write_netcdf(ds, tmp_path / "all.nc")
-    written = draw(path, tmp_path / "fig")
+def test_every_panel_is_drawn(all_panels, tmp_path):
+    written = draw(all_panels, tmp_path / "fig")
     names = sorted(p.name for p in written)
     assert names == [
         "all_fig2a_row_velocity.png",

@@ -37,6 +37,8 @@ from membrane_nb.scene import load_scene
 from membrane_nb.sweep import load_sweep, open_sweep, run_sweep
 from membrane_nb.units import to_physical
 
+from .helpers import assert_files_equal
+
 CLI = [sys.executable, "-m", "membrane_nb"]
 
 # the physical units of the paper (a0 = 20 um, t0 = 36 s, f0 = 2e-6 N), written out here and not
@@ -89,21 +91,6 @@ def _contents(folder: Path) -> dict:
 
 def _is_physical(ds) -> bool:
     return any("converted_from_model_units" in v.attrs for v in ds.variables.values())
-
-
-def _assert_files_equal(a: Path, b: Path, exact: bool = True) -> None:
-    """Every variable and coordinate of two run files equal (bit for bit unless ``exact`` is false)."""
-    with xr.open_dataset(a) as x, xr.open_dataset(b) as y:
-        assert set(x.variables) == set(y.variables)
-        for k in x.variables:
-            u, v = x[k].values, y[k].values
-            assert u.dtype == v.dtype and u.shape == v.shape, k
-            if u.dtype.kind in "OUS":
-                assert (u == v).all(), k
-            elif exact:
-                assert u.tobytes() == v.tobytes(), k
-            else:
-                np.testing.assert_allclose(u, v, rtol=1e-12, atol=0, err_msg=k)
 
 
 def _pixels(path: Path) -> list[np.ndarray]:
@@ -255,13 +242,19 @@ def _copy(src: Path, dst: Path) -> None:
 # -- --continue-from (a separate process) and resuming a check-point
 
 
-@pytest.mark.parametrize("kind", list(KINDS))
-def test_continue_from_each_output(outputs, tmp_path, kind):
+def _read_back(outputs, tmp_path: Path, kind: str) -> tuple[Path, Path, Path]:
+    """The output of ``kind``, a scene file of the scene it stores, and an empty folder for what reads it."""
     source = _path(outputs, kind)
     scene = tmp_path / "scene.yaml"
     scene.write_text(_stored_scene(source, outputs["scene"]))
     folder = tmp_path / "out"
     folder.mkdir()
+    return source, scene, folder
+
+
+@pytest.mark.parametrize("kind", list(KINDS))
+def test_continue_from_each_output(outputs, tmp_path, kind):
+    source, scene, folder = _read_back(outputs, tmp_path, kind)
     target = folder / "continued.nc"
     r = _run_cli("run", scene, "--set", f"run.t_end={T_LONGER}", "-o", target, "--continue-from", source)
     expected = _expected("continue", kind)
@@ -281,16 +274,12 @@ def test_continue_from_each_output(outputs, tmp_path, kind):
         )
     # the continuation equals the direct run: bit for bit from a model-units file; a physical copy's
     # numbers, if they are read at all, to the last bits of the round trip (not off by 20 um or 100 t0)
-    _assert_files_equal(target, direct, exact=not kind.endswith("-physical"))
+    assert_files_equal(target, direct, exact=not kind.endswith("-physical"))
 
 
 @pytest.mark.parametrize("kind", list(KINDS))
 def test_resume_each_output_put_where_a_checkpoint_goes(outputs, tmp_path, capsys, kind):
-    source = _path(outputs, kind)
-    scene = tmp_path / "scene.yaml"
-    scene.write_text(_stored_scene(source, outputs["scene"]))
-    folder = tmp_path / "out"
-    folder.mkdir()
+    source, scene, folder = _read_back(outputs, tmp_path, kind)
     target = folder / "run.nc"
     _copy(source, folder / "run.nc.checkpoint")
     before = _contents(folder)
@@ -302,7 +291,7 @@ def test_resume_each_output_put_where_a_checkpoint_goes(outputs, tmp_path, capsy
     assert _expected("resume", kind) != REFUSED, f"{kind}: resumed from (exit 0) instead of a refusal:\n{out}"
     assert "resuming from t = 2 (step 20 of 40)" in out and f"wrote {target}" in out
     assert sorted(p.name for p in folder.iterdir()) == ["run.nc"]
-    _assert_files_equal(target, outputs["run"])  # the run straight through, bit for bit
+    assert_files_equal(target, outputs["run"])  # the run straight through, bit for bit
 
 
 # -- figures and movie
@@ -976,7 +965,7 @@ def test_a_closed_stdout_after_a_complete_write_is_not_a_failure(tmp_path, close
     p.stderr.close()
     assert p.wait(timeout=300) == 0, err
     assert err == "", err
-    _assert_files_equal(out, write_netcdf(membrane_nb.run(scene, include_timing=False), tmp_path / "ref.nc"))
+    assert_files_equal(out, write_netcdf(membrane_nb.run(scene, include_timing=False), tmp_path / "ref.nc"))
 
 
 # -- item 6: the combine's temporary file of a killed sweep

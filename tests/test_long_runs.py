@@ -26,6 +26,8 @@ from membrane_nb.io import to_dataset, write_netcdf
 from membrane_nb.params import SceneError
 from membrane_nb.scene import load_scene
 
+from .helpers import assert_files_equal
+
 CLI = [sys.executable, "-m", "membrane_nb"]
 
 
@@ -48,19 +50,6 @@ def scene_file(tmp_path: Path, name: str, model: dict, run: dict, observe: dict)
     p = tmp_path / f"{name}.yaml"
     p.write_text(yaml.safe_dump({"model": model, "run": run, "observe": observe}, sort_keys=False))
     return p
-
-
-def assert_files_equal(a: Path, b: Path) -> None:
-    """Every variable and coordinate of two run files equal bit for bit, with the same dtypes."""
-    with xr.open_dataset(a) as x, xr.open_dataset(b) as y:
-        assert set(x.variables) == set(y.variables)
-        for k in x.variables:
-            u, v = x[k].values, y[k].values
-            assert u.dtype == v.dtype and u.shape == v.shape, k
-            if u.dtype.kind in "OUS":
-                assert (u == v).all(), k
-            else:
-                assert u.tobytes() == v.tobytes(), k
 
 
 def assert_datasets_equal(x: xr.Dataset, y: xr.Dataset) -> None:
