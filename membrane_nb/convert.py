@@ -25,11 +25,6 @@ from .units import MODEL, PHYSICAL, to_model, to_physical, units_system
 UNITS = (PHYSICAL, MODEL)
 
 
-def is_zarr(path: Path) -> bool:
-    """True for a Zarr store (``sweep.zarr``): a ``.zarr`` name or a folder with Zarr's metadata."""
-    return path.suffix == ".zarr" or (path / "zarr.json").is_file() or (path / ".zgroup").is_file()
-
-
 def read_result(path: str | Path) -> tuple[str, xr.Dataset | xr.DataTree]:
     """Read what ``convert`` is given into memory: ``("run" | "sweep" | "tree", data)``, the file closed.
 
@@ -40,6 +35,7 @@ def read_result(path: str | Path) -> tuple[str, xr.Dataset | xr.DataTree]:
         ``membrane-nb run`` or ``sweep``; one line that says so.
     """
     from .sweep import open_sweep
+    from .sweep.zarrstore import is_zarr
 
     path = Path(path)
     if not path.exists():

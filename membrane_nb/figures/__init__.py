@@ -23,10 +23,6 @@ from ..params import SceneError
 from .common import parse_selection, plt_, save_all
 
 
-def _is_zarr(path: Path) -> bool:
-    return path.suffix == ".zarr" or (path / "zarr.json").is_file() or (path / ".zgroup").is_file()
-
-
 def open_input(path: Path) -> tuple[str, xr.Dataset | xr.DataTree]:
     """Open what ``membrane-nb figures`` is given: ``("run" | "sweep" | "tree", dataset)``.
 
@@ -37,18 +33,19 @@ def open_input(path: Path) -> tuple[str, xr.Dataset | xr.DataTree]:
     """
     from ..io import load_file
     from ..sweep import open_sweep
+    from ..sweep.zarrstore import is_zarr
     from ..units import to_model
 
-    if path.is_dir() and not _is_zarr(path):
+    if path.is_dir() and not is_zarr(path):
         inside = [n for n in ("sweep.nc", "sweep.zarr") if (path / n).exists()]
         hint = f"; give {path / inside[0]}" if inside else "; give a run's netCDF file or a sweep's sweep.nc"
         raise SceneError(f"{path}: is a folder{hint}")
     if not path.exists():
         raise SceneError(f"{path}: no such file")
     try:
-        ds = open_sweep(path) if _is_zarr(path) else load_file(path)
+        ds = open_sweep(path) if is_zarr(path) else load_file(path)
     except (OSError, ValueError, RuntimeError, KeyError) as exc:
-        what = "Zarr" if _is_zarr(path) else "netCDF"
+        what = "Zarr" if is_zarr(path) else "netCDF"
         raise SceneError(f"{path}: cannot be read as {what} ({str(exc).splitlines()[0][:80]})") from None
     ds = to_model(ds)  # a copy written from units.to_physical is drawn in model units, as any other
     attrs = ds.attrs

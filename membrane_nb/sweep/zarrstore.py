@@ -134,6 +134,11 @@ def is_sweep_store(path: Path) -> bool:
     return store_format(path) is not None
 
 
+def is_zarr(path: Path) -> bool:
+    """True for what readers take as a Zarr store: a ``.zarr`` name, or a folder with Zarr's metadata."""
+    return path.suffix == ".zarr" or is_sweep_store(path)
+
+
 def store_format(path: Path) -> int | None:
     """The Zarr format of the store at ``path`` (2 or 3), or None when it is not a Zarr store."""
     if (path / "zarr.json").is_file():
