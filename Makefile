@@ -33,8 +33,10 @@ demo: $(STAMP)
 	mkdir -p out
 	$(VENV)/bin/membrane-nb run demo -o out/demo.nc --force
 
+# mypy: the files and settings of [tool.mypy] in pyproject.toml (about 15 s from a cold cache, under 1 s warm)
 test: $(STAMP)
 	$(VENV)/bin/ruff check membrane_nb tests benchmarks docs/examples
+	$(VENV)/bin/mypy
 	$(PY) -m pytest -q -m "not validate"
 
 # everything, with the tests marked validate: paper-scale checks, two more kill variants (about 2 minutes more)
@@ -52,6 +54,7 @@ mutants: $(STAMP)
 lint: $(STAMP)
 	$(VENV)/bin/ruff check membrane_nb tests benchmarks docs/examples
 	$(VENV)/bin/ruff format --check membrane_nb tests benchmarks
+	$(VENV)/bin/mypy
 
 format: $(STAMP)
 	$(VENV)/bin/ruff format membrane_nb tests benchmarks
@@ -84,7 +87,7 @@ docs: $(STAMP)
 	$(PY) -m sphinx -W --keep-going -q -b html docs docs/_build/html
 
 clean:
-	rm -rf out .pytest_cache docs/_build
+	rm -rf out .pytest_cache .mypy_cache docs/_build
 	find . -name __pycache__ -prune -exec rm -rf {} +
 
 # Runs every figure scene and draws every panel into out/figures (about 3 minutes on 2 cores).

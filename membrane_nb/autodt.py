@@ -106,7 +106,7 @@ def choose(scene: Scene) -> tuple[float, str | None, str]:
         for k in range(MAX_HALVINGS):
             n = n0 * 2**k
             coarse, fine = velocity(integrator, n), velocity(integrator, 2 * n)
-            err = float(np.linalg.norm(coarse - fine) / max(np.linalg.norm(fine), 1e-300) / (2**order - 1))
+            err = float(np.linalg.norm(coarse - fine) / max(float(np.linalg.norm(fine)), 1e-300) / (2**order - 1))
             if err <= tol:
                 dt = float(G / n)
                 work = cost * t_end / dt

@@ -200,7 +200,9 @@ def paths_suite(seconds: float = 0.8) -> dict:
         ``numpy_baseline``, ``ieee_ns_per_bond`` and ``ieee_bound`` per precision.
     """
     precisions = ("float64", "float32")
-    reference, drift, rates = {}, {}, {p.name: {} for p in PATHS}
+    reference: dict[str, float] = {}
+    drift: dict[str, float] = {}
+    rates: dict[str, dict[str, float]] = {p.name: {} for p in PATHS}
     for prec in precisions:
         before = kernel_rate(bench_scene(R=PATH_R, precision=prec), 1, seconds)
         for p in PATHS:

@@ -24,13 +24,16 @@ import sys
 import threading
 import time
 from collections import defaultdict
+from collections.abc import Callable
 from pathlib import Path
+from types import FrameType
+from typing import Any
 
 import numpy as np
 
 from . import __version__
 from .dynamics import host_changed, sync
-from .files import SIGNALS, atomic_write
+from .files import SIGNALS, atomic_write, note_on
 from .observer import Observer
 from .state import State
 
@@ -54,7 +57,7 @@ class CheckpointError(ValueError):
 def save(path: str | Path, state: State, observer: Observer) -> None:
     """Write ``state`` and ``observer`` to ``path`` (``.npz``) through a temporary file."""
     sync(state)
-    arrays = {
+    arrays: dict[str, Any] = {  # Any: to mypy, **arrays might also pass np.savez its allow_pickle (a bool)
         "format": np.array(FORMAT),
         "version": np.array(__version__),
         "u": state.u,
@@ -209,7 +212,7 @@ class Periodic:
         self.save_seconds = 0.0
         self._last = time.monotonic()
         self._seen: list[int] = []
-        self._old: dict[int, object] = {}
+        self._old: dict[int, Callable[[int, FrameType | None], Any] | int] = {}  # the handlers replaced
         self._depth = 0
         self._bound: tuple[State, Observer] | None = None
         self._done: str | None = None
@@ -269,7 +272,7 @@ class Periodic:
                 signal.raise_signal(s)
         except BaseException as exc:
             if note:
-                exc.kept_note = note
+                note_on(exc, "kept_note", note)
             raise
 
     def finished(self, note: str) -> None:

@@ -164,7 +164,7 @@ def advance(state: State, nsteps: int, clock: Clock | None = None) -> None:
         The first rows oscillate with period two.
     """
     chunk = chunk_steps(state)
-    probe = state.scene.run.dt > state.scene.model.dt_bound
+    probe = state.scene.run.dt_value > state.scene.model.dt_bound
     done = 0
     while done < nsteps:
         k = min(chunk, nsteps - done)

@@ -69,6 +69,16 @@ def completed_since(mark: int, path: str | Path) -> bool:
     return any(same_file(p, path) for p in _completed[mark:])
 
 
+def note_on(exc: BaseException, name: str, text: str) -> None:
+    """Put ``text`` on an exception on its way out, as its attribute ``name``.
+
+    The command line reads these to say what an interruption or failure kept: ``written`` (an output
+    complete and in place before it), ``kept_note`` (a check-point written for it) and ``sweep_note``
+    (the points of a sweep kept).
+    """
+    setattr(exc, name, text)
+
+
 def interrupt_or_defer(exc: BaseException) -> None:
     """Raise ``exc`` now, or, during :func:`atomic_write`'s write, when the write ends."""
     if _writing:
@@ -226,7 +236,7 @@ def atomic_write(path: str | Path, keep_suffix: bool = False) -> Iterator[Path]:
         raise
     except BaseException as exc:
         if renamed:
-            exc.written = str(path)
+            note_on(exc, "written", str(path))
         else:
             tmp.unlink(missing_ok=True)
         raise

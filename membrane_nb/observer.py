@@ -63,6 +63,8 @@ class Sample:
         """(R, 2, N, N) float64 [a0/t0]: the drift velocity, or the PIV displacement over tau."""
         self._allow("velocity")
         if self._tau:  # PIV: the observer saved the start state tau earlier
+            if self._piv_start is None:
+                raise ValueError("a PIV velocity (tau > 0) needs the start state piv_start")
             return (self.state.u.astype(np.float64) - self._piv_start) / self._tau
         forces = self.forces if "forces" in self._needs else None
         return drift_velocity(self.state, forces, self._clock)
@@ -136,7 +138,9 @@ class Observer:
         """Record the observables ``names`` of the state now."""
         needs = set().union(*(obs.OBSERVABLES[n].needs for n in names))
         if self.tau_steps and "velocity" in needs:  # the start state was saved tau_steps ago (schedule)
-            sample = Sample(state, needs, self.piv_saved.pop(state.step), self.tau_steps * self.scene.run.dt, clock)
+            sample = Sample(
+                state, needs, self.piv_saved.pop(state.step), self.tau_steps * self.scene.run.dt_value, clock
+            )
         else:
             sample = Sample(state, needs, clock=clock)
         for name in names:

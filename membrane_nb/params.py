@@ -77,7 +77,7 @@ def _preview(value, out: list[str], room: list[int], inside: set[int]) -> None:
             put(repr(value))
             return
         inside.add(id(value))
-        opening, closing = {list: "[]", tuple: "()", dict: "{}"}.get(type(value), "{}")
+        opening, closing = {list: ("[", "]"), tuple: ("(", ")"), dict: ("{", "}")}.get(type(value), ("{", "}"))
         if isinstance(value, frozenset):
             opening, closing = "frozenset({", "})"
         put(opening)
@@ -338,8 +338,11 @@ class RunParams:
         )
         if self.auto_dt:  # chosen later (membrane_nb.autodt); the checks below need a number
             return
-        _require(math.isfinite(self.dt) and self.dt > 0, "run.dt", f"must be a number > 0, got {short(self.dt)}")
-        steps = self.t_end / self.dt
+        dt = self.dt
+        if isinstance(dt, str):  # other than auto: load_scene refuses it, RunParams(dt=...) from Python may not
+            raise SceneError(f"run.dt: must be a number > 0 or auto, got {short(dt)}")
+        _require(math.isfinite(dt) and dt > 0, "run.dt", f"must be a number > 0, got {short(dt)}")
+        steps = self.t_end / dt
         _require(
             steps < 2**53,
             "run.t_end",
@@ -357,17 +360,22 @@ class RunParams:
         return self.dt == "auto"
 
     @property
+    def dt_value(self) -> float:
+        """``dt`` [t0] as a number; a ValueError for ``dt: auto`` before the time step is chosen."""
+        dt = self.dt
+        if isinstance(dt, str):
+            raise ValueError("run.dt is auto: choose it first (membrane_nb.autodt.choose)")
+        return dt
+
+    @property
     def n_steps(self) -> int:
-        return int(round(self.t_end / self.dt))
+        return int(round(self.t_end / self.dt_value))
 
     def step_of(self, t: float, key: str) -> int:
         """Step index of time ``t``; a time that is not a whole number of steps is an error."""
-        if self.auto_dt:
-            raise ValueError("run.dt is auto: choose it first (membrane_nb.autodt.choose)")
-        s = t / self.dt
-        _require(
-            abs(s - round(s)) < 1e-6, key, f"time {_num(t)} is not a whole number of steps of dt = {_num(self.dt)}"
-        )
+        dt = self.dt_value
+        s = t / dt
+        _require(abs(s - round(s)) < 1e-6, key, f"time {_num(t)} is not a whole number of steps of dt = {_num(dt)}")
         return int(round(s))
 
 
@@ -433,7 +441,7 @@ class OrderParameterSpec(Times):
         if every is None:
             return cls(**entry)
         # with dt: auto the times are multiples of every until dt is chosen (autodt reads every)
-        times = _every(f"{key}.every", every, run.t_end, every if run.auto_dt else run.dt)
+        times = _every(f"{key}.every", every, run.t_end, every if run.auto_dt else run.dt_value)
         return cls(times=times, every=every, zero_below=entry.get("zero_below"))
 
 
@@ -561,7 +569,7 @@ class Scene:
 
     def __post_init__(self) -> None:
         m, r, o = self.model, self.run, self.observe
-        if not r.auto_dt and r.dt > m.dt_bound and not r.allow_unstable_dt:
+        if not r.auto_dt and r.dt_value > m.dt_bound and not r.allow_unstable_dt:
             raise SceneError(
                 f"run.dt: {r.dt:g} exceeds the stability bound c0/(4 kappa_max) = {m.dt_bound:g}; "
                 "use a smaller dt or set run.allow_unstable_dt: true"
@@ -595,8 +603,8 @@ class Scene:
                     raise SceneError(
                         f"{key}: time {_num(t)} is listed twice"
                         if seen[s] == t
-                        else f"{key}: times {_num(seen[s])} and {_num(t)} are the same step of dt = {_num(r.dt)}; "
-                        "list each observation time once"
+                        else f"{key}: times {_num(seen[s])} and {_num(t)} are the same step of dt = "
+                        f"{_num(r.dt_value)}; list each observation time once"
                     )
                 seen[s] = t
         if o.velocity == "piv" and not r.auto_dt:

@@ -250,8 +250,8 @@ def continue_from_file(ens: Ensemble, path: str | Path, flag: str = "--continue-
             td = obs.time_dim(name)
             if td not in stored_times:
                 stored_times[td] = ds[td].values
-            i = _nearest(stored_times[td], s * run.dt)
-            observer.times[name].append(s * run.dt)
+            i = _nearest(stored_times[td], s * run.dt_value)
+            observer.times[name].append(s * run.dt_value)
             for var in o.names:
                 if var not in arrays:
                     a = ds[var]
@@ -341,12 +341,13 @@ def execute(
     if checkpoint_every is not None and checkpoint is None:
         raise SceneError("checkpoint_every: needs a check-point file (checkpoint=PATH)")
     auto = isinstance(checkpoint_every, str) and checkpoint_every == "auto"
+    every: float | None = None  # the interval in seconds; None for "auto" (or without check-points)
     if checkpoint_every is not None and not auto:
         ok = isinstance(checkpoint_every, numbers.Real) and not isinstance(checkpoint_every, (bool, np.bool_))
-        if not (ok and 0 < checkpoint_every < float("inf")):
+        if isinstance(checkpoint_every, str) or not (ok and 0 < checkpoint_every < float("inf")):
             raise SceneError(f"checkpoint_every: must be a number of seconds > 0 or 'auto', got {checkpoint_every!r}")
-        checkpoint_every = float(checkpoint_every)
-    if checkpoint_every is not None:
+        every = float(checkpoint_every)
+    if checkpoint_every is not None and checkpoint is not None:  # (checkpoint_every without checkpoint: refused)
         check_output_file(checkpoint, force=True, what="checkpoint", example="run.ckpt")
     ens = Ensemble(scene)
     resumed = checkpoint is not None and resume(ens, checkpoint, tidy=tidy)
@@ -359,10 +360,10 @@ def execute(
         continue_from_file(ens, continue_from, continue_flag)
         if say is not None:
             say(f"continuing {continue_from} from t = {ens.time:g} to t_end = {scene.run.t_end:g}")
-    if checkpoint_every is None:
+    if checkpoint_every is None or checkpoint is None:
         result = ens.run(progress=progress)
         return finish(result) if finish is not None else result
-    periodic = Periodic(checkpoint, None if auto else checkpoint_every)
+    periodic = Periodic(checkpoint, every)
     with periodic:  # signals are held until the output is written, not only while stepping
         result = ens.run(progress=progress, checkpoints=periodic)
         value = finish(result) if finish is not None else result

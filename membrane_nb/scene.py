@@ -34,6 +34,7 @@ from .params import (
     RunParams,
     Scene,
     SceneError,
+    Times,
     did_you_mean,
     section_schema,
     short,
@@ -187,17 +188,18 @@ def _observe(conv: dict, run: RunParams) -> ObserveParams:
     from .observables import OBSERVABLES
 
     settings = {k: v for k, v in conv.items() if k not in OBSERVABLES}
-    requested: dict = {}
+    requested: dict[str, Times | bool] = {}
     for key, entry in conv.items():
         o = OBSERVABLES.get(key)
         if o is None:
             continue
-        if o.spec is None:
+        spec: type[Times] | None = o.spec  # the dataclass of the entry: Times or a subclass
+        if spec is None:
             if entry:
                 requested[key] = True
         else:
-            requested[key] = o.spec.build(entry, run, f"observe.{key}")
-    return ObserveParams(requested=requested, **settings)
+            requested[key] = spec.build(entry, run, f"observe.{key}")
+    return ObserveParams(requested=tuple(requested.items()), **settings)
 
 
 def _build(raw: dict, name: str, source: str = "") -> Scene:
@@ -296,6 +298,11 @@ def _duplicate_keys(node: Any, path: str, seen: set[int]) -> None:
             _duplicate_keys(v, f"{path}[{i}]", seen)
 
 
+def _line(event: yaml.Event) -> int | str:
+    """The line (from 1) where a YAML event starts; the parser always marks it (PyYAML's types allow None)."""
+    return "?" if event.start_mark is None else event.start_mark.line + 1
+
+
 class YAMLLimitError(SceneError):
     """Valid YAML that is refused: too large, aliases that expand too far, a recursive alias."""
 
@@ -341,11 +348,11 @@ class _BoundedLoader(yaml.SafeLoader):
     def compose_node(self, parent, index):
         event = self.peek_event()
         if isinstance(event, yaml.AliasEvent):
-            anchor = event.anchor
-            if anchor in self.anchors:  # an undefined alias is the parser's error
+            anchor = event.anchor  # an alias event always names its anchor
+            if anchor is not None and anchor in self.anchors:  # an undefined alias is the parser's error
                 if anchor not in self._sizes:
                     raise YAMLLimitError(
-                        f"line {event.start_mark.line + 1}: alias *{clip(anchor, 40)} is used inside its own "
+                        f"line {_line(event)}: alias *{clip(anchor, 40)} is used inside its own "
                         f"anchor &{clip(anchor, 40)} (line {self.anchors[anchor].start_mark.line + 1}), a value "
                         "that contains itself; no scene value does"
                     )

@@ -107,7 +107,7 @@ class State:
     @property
     def time(self) -> float:
         """t = step dt [t0]."""
-        return self.step * self.scene.run.dt
+        return self.step * self.scene.run.dt_value
 
     def positions(self) -> np.ndarray:
         """(R, 2, N, N) float64: absolute positions R = reference lattice + u [a0]."""
@@ -132,17 +132,17 @@ def init_state(scene: Scene, disorder: Disorder | None = None) -> State:
     d = np.dtype(r.precision)
     realizations = np.arange(r.first_realization, r.first_realization + r.realizations)
     own = disorder is None
-    if own:
+    if disorder is None:
         disorder = draw_disorder(m, r.seed, realizations)
     drive = drive_profile(m)
-    amp, n_noise = noise_amplitude(m, r.dt)
+    amp, n_noise = noise_amplitude(m, r.dt_value)
     keys = stream_keys(r.seed, Stream.NOISE, realizations) if n_noise else np.zeros(len(realizations), np.uint64)
     const = Constants(
         drive=drive.astype(d),
         amp=amp.astype(d),
         n_noise=n_noise,
         n_mobile=m.N - 1 if m.far_edge == "fixed" else m.N,
-        dt_c0=d.type(r.dt / m.c0),
+        dt_c0=d.type(r.dt_value / m.c0),
         h=d.type(lattice.h),
         tiny=d.type((1e-12 if d == np.float64 else 1e-6) ** 2 * m.a0**2),
         limit=d.type(runaway_limit(m, r.t_end)),

@@ -103,7 +103,7 @@ def _signals_after() -> Iterator[None]:
     try:  # from the first swap on: a signal during the swaps still finds every handler restored
         for s in SIGNALS:
             handler = signal.getsignal(s)
-            if callable(handler) or handler == signal.default_int_handler:
+            if callable(handler):  # Python's own SIGINT handler, signal.default_int_handler, included
                 old[s] = handler
                 signal.signal(s, lambda signum, frame: seen.append(signum))
         yield
@@ -144,7 +144,7 @@ def over_realizations(kernel, n_real: int, *args, threads: int | None = None) ->
         return
     pool = _get_pool()
     with _signals_after():  # an interruption takes effect once every block has finished
-        futures = [pool.submit(kernel, *args, r0, r1) for r0, r1 in parts[1:]]
+        futures = [pool.submit(kernel, *args, *block) for block in parts[1:]]
         error = None
         try:
             kernel(*args, *parts[0])
@@ -152,8 +152,8 @@ def over_realizations(kernel, n_real: int, *args, threads: int | None = None) ->
             error = exc
         wait(futures)
         for f in futures:
-            exc = f.exception()
-            if exc is not None and error is None:
-                error = exc
+            failure = f.exception()
+            if failure is not None and error is None:
+                error = failure
     if error is not None:
         raise error

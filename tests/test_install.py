@@ -105,7 +105,26 @@ def _build_wheel(src: Path, dist: Path, cwd: Path, env: dict[str, str]) -> Path:
     return wheel
 
 
-def test_wheel_installs_every_command(tmp_path):
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory) -> Path:
+    """The wheel, built once from a clean copy of the source tree (a stale build/ in the checkout would leak in)."""
+    tmp = tmp_path_factory.mktemp("wheel")
+    work = tmp / "work"  # outside the repository
+    work.mkdir()
+    src = tmp / "src"
+    shutil.copytree(REPO, src, ignore=_NOT_SOURCE)
+    return _build_wheel(src, tmp / "dist", work, _env(tmp, tmp / "venv"))
+
+
+def test_wheel_ships_py_typed(wheel):
+    """The package is typed (PEP 561): the wheel carries the marker that lets mypy read its annotations."""
+    assert (PACKAGE / "py.typed").is_file()
+    with zipfile.ZipFile(wheel) as whl:
+        names = whl.namelist()
+    assert "membrane_nb/py.typed" in names, "membrane_nb/py.typed is missing from the wheel (package-data)"
+
+
+def test_wheel_installs_every_command(tmp_path, wheel):
     try:
         import venv  # noqa: F401
     except ImportError:
@@ -115,11 +134,7 @@ def test_wheel_installs_every_command(tmp_path):
     venv_dir = tmp_path / "venv"
     env = _env(tmp_path, venv_dir)
 
-    # 1. The wheel, built from a clean copy of the source tree (a stale build/ in the checkout would leak files in).
-    src = tmp_path / "src"
-    shutil.copytree(REPO, src, ignore=_NOT_SOURCE)
-    wheel = _build_wheel(src, tmp_path / "dist", work, env)
-
+    # 1. The wheel (the fixture), built from a clean copy of the source tree: only the package and its metadata.
     names = zipfile.ZipFile(wheel).namelist()
     top = {n.split("/")[0] for n in names}
     extra = top - {"membrane_nb"}

@@ -162,7 +162,7 @@ class DeviceState:
         """The device arrays of block r0 .. r1 - 1 (views of the allocated ones), uploaded if needed."""
         if self._arrays is None:
             self._arrays = self._allocate(state)
-        if self.resident and self._on_device:
+        if self.resident and self._on_device and self._view is not None:
             return self._view
         a, n = self._arrays, r1 - r0
 
@@ -191,6 +191,7 @@ class DeviceState:
         divergence check.
         """
         if self._host_stale:
+            assert self._view is not None  # stale only after a resident block's advance, which set the view
             r0, r1 = self.blocks[0]
             self._view["u"][self._current].copy_to_host(state.u[r0:r1])
             self._host_stale = False

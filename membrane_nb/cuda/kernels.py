@@ -59,9 +59,10 @@ RNG_FUNCTIONS = (
 def _numpy_on_device() -> types.ModuleType:
     """A stand-in for ``np`` in device code: NumPy's scalar types, and ``math.sqrt`` for ``np.sqrt``."""
     mod = types.ModuleType("numpy_on_device")
-    for name in ("uint64", "uint32", "int64", "int32", "float64", "float32"):
-        setattr(mod, name, getattr(np, name))
-    mod.sqrt = math.sqrt
+    attributes = {name: getattr(np, name) for name in ("uint64", "uint32", "int64", "int32", "float64", "float32")}
+    attributes["sqrt"] = math.sqrt
+    for name, value in attributes.items():
+        setattr(mod, name, value)
     return mod
 
 

@@ -123,7 +123,7 @@ def select(ds: xr.Dataset, selection: Mapping[str, str], allowed) -> xr.Dataset:
                 wanted = float(text)
             except ValueError:
                 wanted = None
-            hit = (
+            hit: np.ndarray | list[int] = (
                 np.flatnonzero(np.isclose(values.astype(np.float64), wanted, rtol=1e-9, atol=0))
                 if wanted is not None
                 else []

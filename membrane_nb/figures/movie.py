@@ -14,8 +14,10 @@ from __future__ import annotations
 import math
 import shutil
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import xarray as xr
 
 from ..files import atomic_write, check_output_file, claim_output
 from ..params import SceneError
@@ -124,7 +126,7 @@ def movie(
         check_output_file(out, force=force, inputs=[path], what="-o", example=example)
         kind, ds = open_input(path)
         try:
-            if kind != "run":
+            if kind != "run" or not isinstance(ds, xr.Dataset):  # (a sweep over N opens as a DataTree)
                 raise SceneError(f"{path}: is a sweep; a movie shows one run (a point file DIR/point-<key>.nc is one)")
             if "position" not in ds or "velocity" not in ds:
                 raise SceneError(f"{path}: a movie needs position and velocity (observe.snapshot)")
@@ -188,7 +190,7 @@ def movie(
         plt = plt_()
         dpi = 100
         unit = attrs_v.get("model_units", "a0/t0").split("/")[0]
-        fonts = {"font.size": 10 * min(max(w_px / 720, 0.7), 2.2)}
+        fonts: dict[str, Any] = {"font.size": 10 * min(max(w_px / 720, 0.7), 2.2)}  # rc settings
         if out.suffix.lower() == ".mp4":
             fonts["animation.ffmpeg_path"] = ffmpeg_path()
         with plt.rc_context(fonts):
@@ -222,11 +224,16 @@ def movie(
                     quiver.set_UVC(vy[k, sub], vx[k, sub])
                 title.set_text(f"t = {times[k]:g} t0   (frame {k + 1} of {len(keep)}, realization {realization})")
 
+            # matplotlib's types say fps: int; both writers take any rate > 0 (Pillow: frames of
+            # int(1000 / fps) ms; ffmpeg: -framerate str(fps)), and --fps is a float
+            writer: animation.AbstractMovieWriter
             if out.suffix.lower() == ".gif":
-                writer = animation.PillowWriter(fps=fps)
+                writer = animation.PillowWriter(fps=fps)  # type: ignore[arg-type]
             else:
                 writer = animation.FFMpegWriter(
-                    fps=fps, codec="libx264", extra_args=["-pix_fmt", "yuv420p", "-f", "mp4"]
+                    fps=fps,  # type: ignore[arg-type]
+                    codec="libx264",
+                    extra_args=["-pix_fmt", "yuv420p", "-f", "mp4"],
                 )
             from ..progress import bar
 

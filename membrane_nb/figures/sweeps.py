@@ -94,6 +94,7 @@ class Plan:
             )
         self.fixed = fixed_note(self.ds, grid)
         self.R = self.ds.sizes.get("realization", 0)
+        self.heat: tuple[str, str] | None  # with two or more varying dims
         if len(self.varying) == 1:
             self.x, self.heat, self.extra = self.varying[0], None, []
         else:
@@ -168,6 +169,7 @@ def _lines(plan: Plan, ax, da, err, **kw):
 
 def _heatmaps(plan: Plan, plt, values, errors, per_panel: list[str], cbar_label: str, title: str):
     """Heat maps of ``values`` over the two map dims, one panel per value of the other dims."""
+    assert plan.heat is not None  # heat maps only where two or more grid dims vary
     ydim, xdim = plan.heat
     dims = [*plan.extra, *per_panel]
     vals = values.transpose(*dims, ydim, xdim)
@@ -343,7 +345,7 @@ def finite_size(root: xr.Dataset, plt, selection: dict[str, str]) -> dict:
     if "N" not in ds.dims or ds.sizes["N"] < 2 or "order_parameter" not in ds:
         return {}
     f = fit_order_parameter(ds, errors=True)
-    others = [d for d in f["sqrt_slope"].dims if d != "N"]
+    others = [str(d) for d in f["sqrt_slope"].dims if d != "N"]
     combos = list(itertools.product(*(range(f.sizes[d]) for d in others)))
     if len(combos) > MAX_LINES:
         raise SceneError(
