@@ -78,6 +78,28 @@ def time_dim(observable: str) -> str:
     return f"t_{observable}"
 
 
+# How a time coordinate says that it is one. CF has one kind of time coordinate, a reference time:
+# ``axis = "T"`` or ``standard_name = "time"`` make a coordinate one (CF-1.8 section 4.4, and the
+# checkers), and then its units must be "<time unit> since <datetime>", which xarray decodes into
+# dates. Model time is a pure number of t0 with no date (units "1"), and a physical copy's is hours
+# since the start of the run (units "h"), so neither may carry them (cfchecker: "(4.4) Invalid units
+# and/or reference time"). ``cartesian_axis`` (the COARDS-era axis attribute) is not a CF attribute, so
+# the CF checkers pass it by, and cf-xarray reads it as the T axis (ds[var].cf["T"]); see docs/model.md.
+TIME_AXIS = {"cartesian_axis": "T"}
+
+
+def time_attrs(observable: str) -> dict[str, str]:
+    """The netCDF attributes of the time coordinate ``t_<observable>``.
+
+    Examples
+    --------
+    >>> time_attrs("order_parameter")  # doctest: +NORMALIZE_WHITESPACE
+    {'units': '1', 'model_units': 't0', 'long_name': 'observation time of order_parameter',
+     'cartesian_axis': 'T'}
+    """
+    return {**unit_attrs("t0"), "long_name": f"observation time of {observable}", **TIME_AXIS}
+
+
 _R = "realization"
 
 # what an observable may ask of the state at an observation time (see Observable.needs)
@@ -357,41 +379,52 @@ def _index(n) -> Callable[[Any], np.ndarray]:
     return lambda scene: np.arange(n(scene))
 
 
+# the directions of velocity_correlation, in the order of its direction dim
+DIRECTIONS = ("y", "diag_p", "diag_m")
+
 COORDINATES: dict[str, Coordinate] = {
     c.dim: c
     for c in (
         Coordinate(
             "realization",
             lambda sc: np.arange(sc.run.first_realization, sc.run.first_realization + sc.run.realizations),
-            {"units": "1", "long_name": "global realization index"},
+            {"units": "1", "standard_name": "realization", "long_name": "global realization index"},
         ),
         Coordinate(
-            "row", _index(lambda sc: sc.model.N), {"units": "1", "long_name": "row n, counted from the wound edge"}
+            "row",
+            _index(lambda sc: sc.model.N),
+            {"units": "1", "long_name": "row index n of the lattice, counted from the wound edge (n = 0)"},
         ),
         Coordinate(
             "layer",
             lambda sc: np.array(sc.observe.traction.layers),
-            {"units": "1", "long_name": "row n of a traction layer"},
+            {"units": "1", "long_name": "row index n of a traction layer"},
         ),
-        Coordinate("column", _index(lambda sc: sc.model.N), {"units": "1", "long_name": "column m within the row"}),
+        Coordinate(
+            "column", _index(lambda sc: sc.model.N), {"units": "1", "long_name": "column index m within the row"}
+        ),
         Coordinate(
             "cell",
             _index(lambda sc: sc.model.N**2),
-            {"units": "1", "long_name": "flat cell index n * N + m"},
+            {"units": "1", "long_name": "cell index n * N + m (row n, column m)"},
             extra=(
-                ("cell_row", lambda sc: _lattice(sc).cell_row, {"units": "1", "long_name": "row of the cell"}),
-                ("cell_column", lambda sc: _lattice(sc).cell_column, {"units": "1", "long_name": "column of the cell"}),
+                ("cell_row", lambda sc: _lattice(sc).cell_row, {"units": "1", "long_name": "row index n of the cell"}),
+                (
+                    "cell_column",
+                    lambda sc: _lattice(sc).cell_column,
+                    {"units": "1", "long_name": "column index m of the cell"},
+                ),
             ),
         ),
         Coordinate(
             "bond",
             _index(lambda sc: _lattice(sc).n_bonds),
-            {"units": "1", "long_name": "bond index (n * 2 + family) * N + m"},
+            {"units": "1", "long_name": "bond index (n * 2 + family) * N + m (family 0: bond a, 1: bond b)"},
         ),
         Coordinate(
             "lag",
             _index(lambda sc: sc.observe.velocity_correlation.max_lag + 1),
-            {"units": "1", "long_name": "lag in cells along Y or in bonds along a diagonal"},
+            {"units": "1", "long_name": "lag: a number of cells along Y or of bonds along a diagonal"},
         ),
         Coordinate(
             "component",
@@ -413,8 +446,6 @@ COORDINATES: dict[str, Coordinate] = {
         ),
     )
 }
-
-DIRECTIONS = ("y", "diag_p", "diag_m")
 
 
 def row_velocity(v: np.ndarray) -> np.ndarray:

@@ -5,6 +5,11 @@ library (Debian: ``apt-get install libudunits2-0``, which ``.ci/run`` does); wit
 tests are skipped with the reason. UDUNITS reads "a0" and "t0" as dimensionless (powers of zero of
 other units) and cannot read "f0", so a quantity in model units is written as ``units = "1"`` with
 ``model_units`` naming the scale (docs/model.md); ``to_physical`` writes UDUNITS strings.
+
+The last tests read the files with cf-xarray (also in the ``cf`` extra; skipped without it): every
+observable's time coordinate is a T axis there (``cartesian_axis = "T"``, because CF's ``axis`` and
+``standard_name`` would make it a CF time coordinate, which needs a reference date), and
+``guess_coord_axis`` guesses by name only.
 """
 
 import dataclasses
@@ -24,10 +29,17 @@ from membrane_nb.sweep import open_sweep
 from membrane_nb.units import A0_UM, CONVERSIONS, F0_N, T0_S, to_physical
 
 # The checker reads the standard name, area type and region tables from cfconventions.org unless
-# given files; the package uses no standard names, so empty tables check the same (and offline).
+# given files; the package uses one standard name, realization, so a table of its entry (as the CF
+# table has it, canonical units 1) checks the same (and offline).
+_STANDARD_NAMES = {"realization": "1", "time": "s"}  # time: for the test that shows why the files do not use it
 _TABLES = {
     "standard_names": "<standard_name_table><version_number>0</version_number>"
-    "<last_modified>none</last_modified></standard_name_table>",
+    "<last_modified>none</last_modified>"
+    + "".join(
+        f'<entry id="{name}"><canonical_units>{units}</canonical_units><description></description></entry>'
+        for name, units in _STANDARD_NAMES.items()
+    )
+    + "</standard_name_table>",
     "area_types": "<area_type_table><version_number>0</version_number><date>none</date></area_type_table>",
     "region_names": "<standardized_region_list><version_number>0</version_number><date>none</date>"
     "</standardized_region_list>",
@@ -298,3 +310,100 @@ def test_the_scales_in_the_files_are_those_to_physical_uses():
     assert f"t0 = {T0_S:g} s" in obs.MODEL_UNITS_SCALES
     assert f"f0 = {F0_N:g} N" in obs.MODEL_UNITS_SCALES
     assert set(obs.MODEL_UNITS[1:]) == set(CONVERSIONS)
+
+
+# -- time, index and grid coordinates as cf-xarray and the CF checkers read them (docs/model.md) ------
+
+
+@pytest.fixture(scope="module")
+def cf_xarray():
+    return pytest.importorskip("cf_xarray", reason="cf-xarray is not installed (pip install -e '.[cf]')")
+
+
+@pytest.fixture(scope="module")
+def tree_and_store(sweep_file, tmp_path_factory):
+    """A sweep over N (a tree of groups) and the test sweep as a Zarr store."""
+    from membrane_nb.sweep import run_sweep
+    from membrane_nb.sweep.config import parse_sweep
+
+    out = tmp_path_factory.mktemp("cf_tree")
+    tree = parse_sweep({**_SWEEP, "grid": {"N": [6, 8], "sigma": [0.2]}})
+    store = run_sweep(parse_sweep(_SWEEP), out / "zarr", progress=False, fmt="zarr")
+    return run_sweep(tree, out / "tree", progress=False), store
+
+
+def _assert_time_axes(ds: xr.Dataset, where: str) -> None:
+    """Every observable's time coordinate is a T axis to cf-xarray, as numbers; nothing is an X, Y or Z."""
+    times = sorted(obs.time_dim(k) for k in obs.OBSERVABLES if obs.time_dim(k) in ds.coords)
+    assert times, where
+    assert ds.cf.axes == {"T": times}, (where, ds.cf.axes)
+    for name, var in ds.data_vars.items():  # each variable finds its own time: var.cf["T"]
+        own = [d for d in var.dims if d in times]
+        if own:
+            assert var.cf["T"].name == own[0], (where, name)
+        else:
+            assert "T" not in var.cf.axes, (where, name)
+    for t in times:
+        # not decoded into dates, and none of the attributes that make a CF time coordinate (see below)
+        assert ds[t].dtype == np.float64, (where, t, ds[t].dtype)
+        assert ds[t].attrs["cartesian_axis"] == "T" and not {"axis", "standard_name", "calendar"} & set(ds[t].attrs)
+    assert ds.cf["realization"].name == "realization", where  # by its CF standard name
+
+
+def test_every_time_coordinate_is_a_t_axis_in_every_kind_of_file(cf_xarray, run_file, sweep_file, tree_and_store):
+    ds, path = run_file
+    tree, store = tree_and_store
+    _assert_time_axes(ds, "the run's dataset")
+    _assert_time_axes(xr.open_dataset(path), "a run file, as xarray opens it")
+    _assert_time_axes(to_physical(open_run(path)), "its to_physical copy (times in h)")
+    _assert_time_axes(xr.open_dataset(sweep_file[2]), "sweep.nc")
+    _assert_time_axes(open_sweep(store), "sweep.zarr")
+    nodes = open_sweep(tree)
+    for node in nodes.subtree:
+        _assert_time_axes(node.to_dataset(), f"{tree} {node.path}")
+    assert to_physical(ds)["t_order_parameter"].attrs["units"] == "h"
+
+
+def test_the_checkers_refuse_axis_t_and_standard_name_time_on_times_without_a_reference_date(
+    cf, tables, run_file, tmp_path
+):
+    """Why the time coordinates say T with cartesian_axis: the CF marks would make them CF time coordinates.
+
+    A coordinate with ``axis = "T"`` or ``standard_name = "time"`` is a time coordinate (CF-1.8 4.4),
+    whose units must be "<time unit> since <datetime>": model time has units "1", a physical copy's
+    "h" (since the start of the run, which has no date).
+    """
+    _, path = run_file
+    physical = write_netcdf(to_physical(open_run(path)), tmp_path / "physical.nc")
+    for src, attrs in ((path, {"axis": "T"}), (physical, {"axis": "T"}), (physical, {"standard_name": "time"})):
+        copy = tmp_path / "marked.nc"
+        copy.write_bytes(src.read_bytes())
+        with netCDF4.Dataset(copy, "a") as f:
+            f.variables["t_order_parameter"].setncatts(attrs)
+        counts, messages = _cfcheck(cf, tables, copy)
+        assert "ERROR: (4.4): variable t_order_parameter: Invalid units and/or reference time" in messages, (
+            src.name,
+            attrs,
+            messages,
+        )
+
+
+def test_guess_coord_axis_guesses_by_name_only_and_leaves_time_and_lattice_alone(cf_xarray, run_file, sweep_file):
+    """cf-xarray's guess_coord_axis: nothing in a run file; in a sweep, grid axes by their names alone.
+
+    It matches names against cf_xarray.criteria.regex ("sigma" as the atmosphere's sigma coordinate is
+    Z, a name that starts with x or i is X) and adds ``axis``, skipping only a coordinate that already
+    is an axis; an attribute cannot keep ``xi`` or ``sigma`` out without making it one. The files need
+    no guesses: their axes are in their attributes (docs/model.md).
+    """
+    from cf_xarray.criteria import regex
+
+    ds = open_run(run_file[1])
+    guessed = ds.cf.guess_coord_axis()
+    assert {n: guessed[n].attrs for n in ds.coords} == {n: ds[n].attrs for n in ds.coords}
+    sweep = open_sweep(sweep_file[2])
+    guessed = sweep.cf.guess_coord_axis()
+    changed = {n for n in sweep.coords if guessed[n].attrs != sweep[n].attrs}
+    by_name = {n for n in sweep.coords if any(p.match(str(n).lower()) for p in regex.values())}
+    assert "sigma" in changed and changed == by_name, (changed, by_name)
+    assert not changed & ({obs.time_dim(k) for k in obs.OBSERVABLES} | set(obs.COORDINATES))
