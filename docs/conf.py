@@ -12,14 +12,24 @@ copyright = "2026, membrane_nb developers"
 release = version = membrane_nb.__version__
 
 extensions = [
-    "myst_parser",
+    "myst_nb",  # myst-parser's Markdown, and notebooks executed at the build
     "numpydoc",
     "sphinx.ext.autodoc",
     "sphinx.ext.autosummary",
     "sphinx.ext.mathjax",
 ]
-source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
-exclude_patterns = ["_build", "examples"]
+# .md pages through myst-nb (myst-parser's Markdown), and docs/examples/*.py: jupytext notebooks that
+# the build executes (in a temporary folder, on the small inputs of docs/examples/_inputs.py) and shows
+# with their outputs and figures; a cell that fails is an error
+source_suffix = {".rst": "restructuredtext", ".md": "myst-nb"}
+nb_custom_formats = {".py": ["jupytext.reads", {"fmt": "py:percent"}]}
+nb_execution_mode = "force"
+nb_execution_in_temp = True
+nb_execution_timeout = 300
+nb_execution_raise_on_error = True
+nb_execution_show_tb = True
+nb_output_stderr = "warn"  # a cell's standard error (a warning it raised) shows, and -W makes it an error
+exclude_patterns = ["_build", "conf.py", "examples/_*"]
 myst_heading_anchors = 3
 myst_enable_extensions = ["dollarmath"]
 numpydoc_show_class_members = False
@@ -58,5 +68,63 @@ def _command_line_page(app) -> None:
         out.write_text(text)
 
 
+EXAMPLE_INPUTS = ("MEMBRANE_NB_SWEEP", "MEMBRANE_NB_FINITE_SIZE", "MEMBRANE_NB_RUNS")
+
+
+def _example_inputs(app, env, docnames) -> None:
+    """Before the examples are read (and executed): their small inputs and kernel, in a temporary folder.
+
+    docs/examples/_inputs.py writes the inputs (about 3 s, 20 s with Numba's cache cold); the variables
+    the examples read point at them, and the notebooks' kernels inherit them. The examples' kernel,
+    ``python3``, is this interpreter (a kernel spec first on ``JUPYTER_PATH``), not whatever a user's or
+    the system's Jupyter calls ``python3``. Nothing is written when no example is read (a rebuild with
+    the examples unchanged).
+    """
+    import importlib.util
+    import json
+    import logging
+    import os
+    import sys
+    import tempfile
+
+    if not any(d.startswith("examples/") for d in docnames):
+        return
+    spec = importlib.util.spec_from_file_location("example_inputs", Path(app.srcdir) / "examples" / "_inputs.py")
+    inputs = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(inputs)
+    app._example_inputs = tempfile.TemporaryDirectory(prefix="membrane-nb-examples-")
+    folder = Path(app._example_inputs.name)
+    app._example_environ = {k: os.environ.get(k) for k in (*EXAMPLE_INPUTS, "MEMBRANE_NB_FIGURES", "JUPYTER_PATH")}
+    os.environ.pop("MEMBRANE_NB_FIGURES", None)  # the figures show on the pages, no files are written
+    os.environ.update(inputs.make_all(folder / "inputs"))
+    kernel = folder / "jupyter" / "kernels" / "python3"
+    kernel.mkdir(parents=True)
+    # log level: not the kernel's notice that it listens on localhost over TCP, once per notebook
+    argv = [sys.executable, "-m", "ipykernel_launcher", "-f", "{connection_file}", "--IPKernelApp.log_level=ERROR"]
+    (kernel / "kernel.json").write_text(json.dumps({"argv": argv, "display_name": "Python 3", "language": "python"}))
+    os.environ["JUPYTER_PATH"] = os.pathsep.join(
+        filter(None, [str(folder / "jupyter"), os.environ.get("JUPYTER_PATH")])
+    )
+    logging.getLogger("traitlets").setLevel(logging.WARNING)  # nbclient's "Executing notebook with kernel"
+
+
+def _remove_example_inputs(app, env) -> None:
+    """Once every page is read: the inputs removed, the variables as they were."""
+    import os
+
+    folder = getattr(app, "_example_inputs", None)
+    if folder is None:
+        return
+    for key, value in app._example_environ.items():
+        if value is None:
+            os.environ.pop(key, None)
+        else:
+            os.environ[key] = value
+    folder.cleanup()
+    app._example_inputs = None
+
+
 def setup(app):
     app.connect("builder-inited", _command_line_page)
+    app.connect("env-before-read-docs", _example_inputs)
+    app.connect("env-updated", _remove_example_inputs)

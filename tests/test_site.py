@@ -4,6 +4,8 @@
 - ``make docs``' build (Sphinx, warnings as errors) succeeds, has every page, and every link
   from one page of the site to another, or to an anchor, leads somewhere (external links are not
   fetched).
+- Every example of docs/examples has a page that shows it executed (myst-nb, on the small inputs
+  the build makes): its printed output, and its figures as images.
 - Every file name in the prose of a page (``params.py``, ``sweeps/tiny.yaml``, in backticks or
   not) names a file of the repository, one that a command of the page writes, or one of the short
   list ``NOT_IN_THE_REPOSITORY`` (each with its reason): no page cites a file a reader cannot open.
@@ -59,6 +61,8 @@ PAGES = (
     "model",
     "reproduction",
     "sweeps",
+    "reading",
+    "cli_tools",
     "speed_accuracy",
     "performance",
     "architecture",
@@ -67,6 +71,9 @@ PAGES = (
     "api",
     "_generated/cli",
     "examples",
+    "examples/sweep_analysis",
+    "examples/finite_size",
+    "examples/reproduction_numbers",
 )
 
 
@@ -106,7 +113,8 @@ class _Links(html.parser.HTMLParser):
 
 @pytest.fixture(scope="module")
 def site(tmp_path_factory):
-    pytest.importorskip("sphinx")
+    for name in ("sphinx", "myst_nb", "jupytext", "ipykernel"):  # the "docs" extra
+        pytest.importorskip(name)
     out = tmp_path_factory.mktemp("site")
     p = subprocess.run(
         [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html", str(ROOT / "docs"), str(out)],
@@ -130,6 +138,28 @@ def test_the_site_has_every_page_and_the_api_reference(site):
     assert "where the kernels run" in (site / "scenes.html").read_text()  # the generated key reference
     cli = (site / "_generated" / "cli.html").read_text()
     assert "membrane-nb sweep" in cli and "--checkpoint-every" in cli  # every command's --help
+
+
+# what each example prints, as the site's page must show it
+EXAMPLE_OUTPUT = {
+    "sweep_analysis": "selected point:",
+    "finite_size": "s = c / N with c = ",
+    "reproduction_numbers": "fig5 t = 100: C_vv along Y",
+}
+
+
+def test_the_site_shows_every_example_executed_with_its_figures(site):
+    examples = sorted(p for p in (ROOT / "docs" / "examples").glob("*.py") if not p.name.startswith("_"))
+    assert sorted(EXAMPLE_OUTPUT) == [p.stem for p in examples]
+    for script in examples:
+        page = site / "examples" / f"{script.stem}.html"
+        text = page.read_text()
+        assert "cell_output" in text and EXAMPLE_OUTPUT[script.stem] in text, f"{page.name}: not executed"
+        images = re.findall(r'<img [^>]*src="([^"]+\.png)"', text)
+        draws = "matplotlib" in script.read_text()
+        assert bool(images) == draws, f"{page.name}: {len(images)} figures"
+        for src in images:
+            assert (page.parent / src).stat().st_size > 1000, src
 
 
 def test_every_internal_link_of_the_site_resolves(site):

@@ -5,6 +5,10 @@
 #     text_representation:
 #       extension: .py
 #       format_name: percent
+#   kernelspec:
+#     display_name: Python 3 (ipykernel)
+#     language: python
+#     name: python3
 # ---
 
 # %% [markdown]
@@ -20,25 +24,36 @@
 # The LDM order parameter grows as Phi = s t^(1/2). Phi is the mean of phi_n over all N rows and the
 # rows beyond the front hardly move, so s should scale as 1/N (docs/reproduction.md). This script
 # fits s at every N and plots it against 1/N. Jupytext percent format: open it as a notebook, or run
-# it as plain Python; `MEMBRANE_NB_FIGURES` names the folder for the figure.
+# it as plain Python. The sweep is the script's argument, or else `MEMBRANE_NB_FINITE_SIZE` names it
+# (in a notebook too; default `finite-size/sweep.nc`). In a notebook the figure shows inline; as a
+# script it is saved as `finite_size.png` in the current folder. `MEMBRANE_NB_FIGURES` names another
+# folder for the file, and makes a notebook save it too.
 
 # %%
 import os
 import sys
 from pathlib import Path
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
+import xarray as xr
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import xarray as xr  # noqa: E402
+from membrane_nb.stats import fit_order_parameter
 
-from membrane_nb.stats import fit_order_parameter  # noqa: E402
 
-path = Path(sys.argv[1] if len(sys.argv) > 1 else "finite-size/sweep.nc")
-figures = Path(os.environ.get("MEMBRANE_NB_FIGURES", "."))
-figures.mkdir(parents=True, exist_ok=True)
+def in_notebook() -> bool:
+    """Whether this runs in a Jupyter kernel (figures show inline, no command line) rather than as a script."""
+    ipython = sys.modules.get("IPython")
+    shell = ipython.get_ipython() if ipython else None
+    return shell is not None and "IPKernelApp" in shell.config
+
+
+NOTEBOOK = in_notebook()
+# a kernel's sys.argv is its own command line (-f CONNECTION_FILE): only a script reads an argument
+args = [] if NOTEBOOK else sys.argv[1:]
+path = Path(args[0] if args else os.environ.get("MEMBRANE_NB_FINITE_SIZE", "finite-size/sweep.nc"))
+folder = os.environ.get("MEMBRANE_NB_FIGURES") or (None if NOTEBOOK else ".")
+figures = Path(folder) if folder else None
 tree = xr.open_datatree(path)  # a Zarr store: xr.open_datatree(path, engine="zarr")
 print(tree)
 
@@ -74,6 +89,11 @@ ax.set_xlim(left=0)
 ax.set_ylim(bottom=0)
 ax.legend(frameon=False, fontsize=8)
 fig.tight_layout()
-out = figures / "finite_size.png"
-fig.savefig(out, dpi=120)
-print(f"wrote {out}")
+if figures is not None:
+    figures.mkdir(parents=True, exist_ok=True)
+    fig.savefig(figures / "finite_size.png", dpi=120)
+    print(f"wrote {figures / 'finite_size.png'}")
+if NOTEBOOK:
+    plt.show()
+else:
+    plt.close(fig)

@@ -1,8 +1,30 @@
-"""The engine's numbers for docs/reproduction.md, from the datasets that `make reproduce` writes.
+# ---
+# jupyter:
+#   jupytext:
+#     formats: py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#   kernelspec:
+#     display_name: Python 3 (ipykernel)
+#     language: python
+#     name: python3
+# ---
 
-python docs/examples/reproduction_numbers.py [OUT_DIR]   (default: out)
-"""
+# %% [markdown]
+# # The paper's numbers
+#
+# The engine's numbers for docs/reproduction.md, from the run files of the figure scenes that
+# `make reproduce` writes into `out/`:
+#
+#     .venv/bin/python docs/examples/reproduction_numbers.py out
+#
+# Jupytext percent format: open it as a notebook, or run it as plain Python. The folder of run files
+# is the script's argument, or else `MEMBRANE_NB_RUNS` names it (in a notebook too; default `out`).
+# Uncertainties are standard errors over realizations.
 
+# %%
+import os
 import sys
 from pathlib import Path
 
@@ -14,13 +36,28 @@ from membrane_nb.scene import load_scene
 from membrane_nb.stats import power_law_fit, traction_moments
 from membrane_nb.theory import continuum_velocity
 
-out = Path(sys.argv[1] if len(sys.argv) > 1 else "out")
+
+def in_notebook() -> bool:
+    """Whether this runs in a Jupyter kernel (no command line) rather than as a script."""
+    ipython = sys.modules.get("IPython")
+    shell = ipython.get_ipython() if ipython else None
+    return shell is not None and "IPKernelApp" in shell.config
+
+
+# a kernel's sys.argv is its own command line (-f CONNECTION_FILE): only a script reads an argument
+args = [] if in_notebook() else sys.argv[1:]
+out = Path(args[0] if args else os.environ.get("MEMBRANE_NB_RUNS", "out"))
 
 
 def sem(x, axis=0):
     return x.std(axis=axis, ddof=1) / np.sqrt(x.shape[axis])
 
 
+# %% [markdown]
+# Fig. 2: Phi(t) fitted as s t^(1/2), as A t^b and as c t, for the leader driven (LDM) and the
+# participatory (PM) model; the boundary velocity against the continuum solution (Eq. 4, Eq. 3).
+
+# %%
 for name in ("fig2-ldm", "fig2-pm"):
     ds = xr.open_dataset(out / f"{name}.nc")
     m = load_scene(yaml.safe_load(ds.attrs["scene_yaml"])).model
@@ -38,7 +75,7 @@ for name in ("fig2-ldm", "fig2-pm"):
     print(
         f"{name}: Phi = s t^1/2: s = {s.mean():.4f} +- {sem(s):.4f}; free exponent b = {b.mean():.3f} +- {sem(b):.3f};"
         f" Phi = c t: c = {lin.mean():.3e}; max |residual| sqrt fit {resid_sqrt:.3f}, linear fit {resid_lin:.3f};"
-        f" Phi(10) = {mean[np.searchsorted(t, 10.0)]:.3f}, Phi(1000) = {mean[-1]:.3f}"
+        f" Phi(10) = {mean[np.searchsorted(t, 10.0)]:.3f}, Phi({t[-1]:g}) = {mean[-1]:.3f}"
     )
     late = t >= 50
     slope, offset = np.polyfit(t[late], mean[late], 1)
@@ -53,6 +90,11 @@ for name in ("fig2-ldm", "fig2-pm"):
             f" at x = 1/2: {eq:.4g}, ratio {v[:, i, 0].mean() / eq:.3f}); row 10: {v[:, i, 10].mean():.3g}"
         )
 
+# %% [markdown]
+# Figs. 3 and 4: the traction statistics of each observed layer at the last traction time, pooled
+# over realizations and columns, for constant and random stiffness and for bond-length disorder.
+
+# %%
 for name in ("fig3-homogeneous", "fig3-heterogeneous", "fig4-eps015", "fig4-eps045"):
     ds = xr.open_dataset(out / f"{name}.nc")
     mom = traction_moments(ds).isel(t_traction=-1)
@@ -67,6 +109,10 @@ for name in ("fig3-homogeneous", "fig3-heterogeneous", "fig4-eps015", "fig4-eps0
             f"excess kurtosis {float(my['excess_kurtosis']):.2f} (Gaussian: 0 +- {np.sqrt(24 / n):.2f})"
         )
 
+# %% [markdown]
+# Fig. 5: the velocity correlations of the pre-strained sheet along Y and along the bond diagonals.
+
+# %%
 ds = xr.open_dataset(out / "fig5-swirls.nc")
 for i, tt in enumerate(ds["t_velocity_correlation"].values):
     c = ds["velocity_correlation"].isel(t_velocity_correlation=i)

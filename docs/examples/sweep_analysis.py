@@ -5,6 +5,10 @@
 #     text_representation:
 #       extension: .py
 #       format_name: percent
+#   kernelspec:
+#     display_name: Python 3 (ipykernel)
+#     language: python
+#     name: python3
 # ---
 
 # %% [markdown]
@@ -14,25 +18,47 @@
 #
 #     .venv/bin/membrane-nb sweep sweeps/tiny.yaml -o tiny
 #
-# This script is in jupytext percent format: open it as a notebook, or run it
-# as plain Python. `MEMBRANE_NB_SWEEP` names the dataset, `MEMBRANE_NB_FIGURES`
-# the folder for the figures.
+# This script is in jupytext percent format: open it as a notebook, or run it as plain Python.
+# `MEMBRANE_NB_SWEEP` names the dataset (default `tiny/sweep.nc`). In a notebook the figures show
+# inline; as a script they are saved as PNG files in the current folder. `MEMBRANE_NB_FIGURES`
+# names another folder for the files, and makes a notebook save them too.
 
 # %%
 import os
+import sys
 from pathlib import Path
 
-import matplotlib
+import matplotlib.pyplot as plt
+import xarray as xr
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import xarray as xr  # noqa: E402
+from membrane_nb.stats import fit_order_parameter, mean_sem, traction_moments
 
-from membrane_nb.stats import fit_order_parameter, mean_sem, traction_moments  # noqa: E402
 
+def in_notebook() -> bool:
+    """Whether this runs in a Jupyter kernel (figures show inline) rather than as a script."""
+    ipython = sys.modules.get("IPython")
+    shell = ipython.get_ipython() if ipython else None
+    return shell is not None and "IPKernelApp" in shell.config
+
+
+NOTEBOOK = in_notebook()
 path = Path(os.environ.get("MEMBRANE_NB_SWEEP", "tiny/sweep.nc"))
-figures = Path(os.environ.get("MEMBRANE_NB_FIGURES", "."))
-figures.mkdir(parents=True, exist_ok=True)
+folder = os.environ.get("MEMBRANE_NB_FIGURES") or (None if NOTEBOOK else ".")
+figures = Path(folder) if folder else None
+
+
+def show(fig, name: str) -> None:
+    """Show ``fig`` inline in a notebook; save it as ``figures/name`` where there is a folder for the files."""
+    if figures is not None:
+        figures.mkdir(parents=True, exist_ok=True)
+        fig.savefig(figures / name, dpi=100)
+        print(f"wrote {figures / name}")
+    if NOTEBOOK:
+        plt.show()
+    else:
+        plt.close(fig)
+
+
 ds = xr.open_dataset(path)
 print(ds)
 
@@ -67,7 +93,7 @@ if "order_parameter" in ds:
     ax.set_xlabel("t [t0]")
     ax.set_ylabel("Phi")
     fig.tight_layout()
-    fig.savefig(figures / "sweep_Phi.png", dpi=100)
+    show(fig, "sweep_Phi.png")
     fits = fit_order_parameter(ds)
     print(fits["exponent"])
 else:
@@ -105,5 +131,5 @@ else:
     ax.set_xlabel(xlabel)
     ax.set_ylabel(f"excess kurtosis of T_X, layer {int(kurt.layer)}")
     fig.tight_layout()
-    fig.savefig(figures / "sweep_traction_kurtosis.png", dpi=100)
+    show(fig, "sweep_traction_kurtosis.png")
 ds.close()
