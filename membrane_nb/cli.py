@@ -228,12 +228,18 @@ def _seconds(text: str) -> float | str:
 
 
 def _run(args) -> int:
-    from .files import check_output_file, claim_output
+    from .files import check_output_file, claim_output, completed_since, completed_writes, note_on
 
     scene, out, inputs = _run_inputs(args)
     check_output_file(out, force=True, inputs=inputs, what="-o")  # the path and its folder, before the claim
-    with claim_output(out):  # from here to the rename, no other process writes this output
-        return _run_claimed(args, scene, out, inputs)
+    mark = completed_writes()
+    try:
+        with claim_output(out):  # from here to the rename, no other process writes this output
+            return _run_claimed(args, scene, out, inputs)
+    except BaseException as exc:  # also an interruption while the claim is released, after the write
+        if not getattr(exc, "kept_note", None) and not getattr(exc, "written", None) and completed_since(mark, out):
+            note_on(exc, "written", str(out))
+        raise
 
 
 def _run_inputs(args):
@@ -248,7 +254,7 @@ def _run_inputs(args):
 
 def _run_claimed(args, scene, out: str, inputs: list) -> int:
     from .checkpoint import CheckpointError
-    from .files import check_output_file, completed_since, completed_writes
+    from .files import check_output_file, completed_since, completed_writes, note_on
     from .io import to_dataset, write_netcdf
     from .params import SceneError
     from .progress import bar
@@ -297,7 +303,7 @@ def _run_claimed(args, scene, out: str, inputs: list) -> int:
         print(f"wrote {path}")
     except BaseException as exc:  # an interruption once the output is whole and in place says so
         if not getattr(exc, "kept_note", None) and completed_since(mark, out):
-            exc.written = str(out)
+            note_on(exc, "written", str(out))
         raise
     return 0
 

@@ -18,7 +18,7 @@ from pathlib import Path
 import xarray as xr
 
 from .files import OutputPathError, atomic_write, check_output_file
-from .io import load_file, netcdf_encoding, write_netcdf
+from .io import load_file, to_netcdf, write_netcdf
 from .params import SceneError
 from .units import MODEL, PHYSICAL, to_model, to_physical, units_system
 
@@ -161,7 +161,7 @@ def write_tree(tree: xr.DataTree, path: str | Path, *, force: bool = True) -> Pa
             ds = node.to_dataset(inherit=True)
             ds = ds.drop_vars([c for c in ds.coords if not set(ds[c].dims) <= own])  # the root's N: not a group's
             group = None if node.is_root else node.path.lstrip("/")
-            ds.to_netcdf(tmp, mode="w" if k == 0 else "a", group=group, engine="netcdf4", encoding=netcdf_encoding(ds))
+            to_netcdf(ds, tmp, mode="w" if k == 0 else "a", group=group)
     return path
 
 

@@ -54,7 +54,7 @@ def to_dataset(result: RunResult, *, include_timing: bool = True) -> xr.Dataset:
     coords: dict[str, tuple] = {}
     for name, ts in result.times.items():
         td = obs.time_dim(name)
-        coords[td] = (td, ts, {**obs.unit_attrs("t0"), "long_name": f"observation time of {name}"})
+        coords[td] = (td, ts, obs.time_attrs(name))
     dims_used = {d for var in result.data for d in obs.VARIABLES[var].dims}
     for dim, c in obs.COORDINATES.items():
         if dim in dims_used or dim == "realization":
@@ -78,7 +78,7 @@ def _attributes(result: RunResult, include_timing: bool) -> dict:
     created = datetime.now(timezone.utc).isoformat(timespec="seconds") if include_timing else None
     # without timing the history has no time either, so that datasets stay bitwise comparable
     history = f"membrane_nb {prov['membrane_nb_version']}: run of scene {scene.name}"
-    attrs = {
+    attrs: dict = {
         "title": f"membrane_nb run of scene {scene.name}",
         "Conventions": obs.CONVENTIONS,
         "history": history if created is None else f"{created} {history}",
@@ -134,24 +134,55 @@ def netcdf_encoding(ds: xr.Dataset) -> dict[str, dict]:
     - Coordinates get no ``_FillValue``: CF 2.5.1 does not allow missing values
       in coordinate variables, and xarray would otherwise add NaN to every
       float coordinate.
-
     Data values are not changed; float data variables keep xarray's default
     encoding.
     """
-    i32 = np.iinfo(np.int32)
     enc: dict[str, dict] = {}
     for name, var in ds.variables.items():
-        e = {}
+        e: dict = {}
         if var.dtype.kind in "OUS":
             e["dtype"] = "S1"
-        elif var.dtype.kind == "i" and var.dtype.itemsize > 4:
-            if var.size == 0 or (i32.min <= var.values.min() and var.values.max() <= i32.max):
-                e["dtype"] = "int32"
+        elif narrows_to_int32(var):
+            e["dtype"] = "int32"
         if name in ds.coords:
             e["_FillValue"] = None
         if e:
             enc[str(name)] = e
     return enc
+
+
+def to_netcdf(ds: xr.Dataset, target, **kwargs) -> None:
+    """``ds.to_netcdf(target, engine="netcdf4", **kwargs)`` as the package writes every netCDF file.
+
+    With :func:`netcdf_encoding`, and one rule for labels: a string coordinate over two dims or
+    more (a sweep's per-point labels ``point_key``, ``integrator``, ``dt_auto`` over the grid
+    dims) is not a CF label (CF 6.1: a label variable has one dim and its string length), so no
+    variable's ``coordinates`` attribute names it. xarray then lists it in the global attribute
+    ``coordinates``, from which it reads it back as a coordinate; CF tools see a string variable.
+    """
+    wide = {n for n, c in ds.coords.items() if c.dtype.kind in "OUS" and c.ndim > 1}
+    if wide:
+        aux = [c for c in ds.coords if c not in ds.dims and c not in wide]
+        variables = {}
+        for name, var in ds.data_vars.items():
+            v = var.variable.copy(deep=False)
+            own = sorted(str(c) for c in aux if set(ds[c].dims) <= set(v.dims))
+            v.encoding = {**v.encoding, "coordinates": " ".join(own) if own else None}
+            variables[name] = v
+        ds = ds.assign(variables)
+    ds.to_netcdf(target, engine="netcdf4", encoding=netcdf_encoding(ds), **kwargs)
+
+
+def narrows_to_int32(var: xr.Variable) -> bool:
+    """True for a 64-bit integer variable whose every value fits 32 bits: it is stored as ``int32``.
+
+    The rule of the package's netCDF files (:func:`netcdf_encoding`) and, so that a variable has
+    the same dtype in both, of its Zarr stores.
+    """
+    if var.dtype.kind != "i" or var.dtype.itemsize <= 4:
+        return False
+    i32 = np.iinfo(np.int32)
+    return var.size == 0 or bool(i32.min <= var.values.min() and var.values.max() <= i32.max)
 
 
 def _fits_netcdf3(ds: xr.Dataset) -> bool:
@@ -191,7 +222,7 @@ def write_netcdf(ds: xr.Dataset, path: str | Path, *, force: bool = True, classi
     path = check_output_file(path, force=force)
     with atomic_write(path) as tmp:
         fmt = "NETCDF3_64BIT" if classic and _fits_netcdf3(ds) else "NETCDF4"
-        ds.to_netcdf(tmp, engine="netcdf4", format=fmt, encoding=netcdf_encoding(ds))
+        to_netcdf(ds, tmp, format=fmt)
     return path
 
 

@@ -12,10 +12,15 @@ so that the results are the same, with the same ``model_units``, whichever copy 
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import xarray as xr
 
 from .units import convert, to_model
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 R_DIM = "realization"
 
@@ -49,7 +54,7 @@ def jackknife_error(full: xr.DataArray, left_out: xr.DataArray, dim: str = "jack
     if n < 2:
         return xr.full_like(full, np.nan, dtype=np.float64)
     dev = left_out - left_out.mean(dim, skipna=False)  # a failed leave-one-out fit makes the error NaN, not 0
-    return np.sqrt((n - 1) / n * (dev**2).sum(dim, skipna=False))
+    return xr.ufuncs.sqrt((n - 1) / n * (dev**2).sum(dim, skipna=False))
 
 
 def mean_sem(da: xr.DataArray, dim: str = "realization") -> xr.Dataset:
@@ -157,7 +162,7 @@ def traction_moments(
         {
             # drop_attrs: arithmetic keeps the traction's attributes, its units included
             "mean": mean.drop_attrs(deep=False).assign_attrs(attrs["mean"]),
-            "std": np.sqrt(m2).drop_attrs(deep=False).assign_attrs(attrs["std"]),
+            "std": xr.ufuncs.sqrt(m2).drop_attrs(deep=False).assign_attrs(attrs["std"]),
             "excess_kurtosis": (m4 / m2**2 - 3.0).drop_attrs(deep=False).assign_attrs(attrs["excess_kurtosis"]),
         }
     )
@@ -173,7 +178,7 @@ def traction_moments(
         e1, e2, e3, e4 = ((s.sum(R_DIM) - s) / n_out for s in sums)
         c2 = e2 - e1**2
         c4 = e4 - 4 * e1 * e3 + 6 * e1**2 * e2 - 3 * e1**4
-        loo = {"mean": mean + e1, "std": np.sqrt(c2), "excess_kurtosis": c4 / c2**2 - 3.0}
+        loo = {"mean": mean + e1, "std": xr.ufuncs.sqrt(c2), "excess_kurtosis": c4 / c2**2 - 3.0}
         for name, theta in loo.items():
             err = jackknife_error(out[name], theta.rename({R_DIM: "jackknife"})).drop_attrs(deep=False)
             out[f"{name}_error"] = err.assign_attrs(
@@ -363,7 +368,7 @@ def cell_quantity(ds: xr.Dataset, name: str) -> xr.DataArray:
     ds = to_model(ds)  # a physical-units copy is read back in model units
     v = ds["velocity"]
     vx, vy = v.sel(component="x", drop=True), v.sel(component="y", drop=True)
-    speed = np.hypot(vx, vy)
+    speed = xr.ufuncs.hypot(vx, vy)
     if name == "speed":
         out = speed
     elif name == "phi":
@@ -441,3 +446,134 @@ def summary_lines(ds: xr.Dataset) -> list[str]:
             + f"), wall {ds.attrs['stats_wall_seconds']:.2f} s"
         )
     return lines
+
+
+# what tidy tabulates for each observable: its statistics and how they are computed
+TIDY = {
+    "order_parameter": "mean and standard error over realizations of Phi(t) and phi_n(t)",
+    "row_velocity": "mean and standard error over realizations of <V_X>_n(t)",
+    "traction": "mean, std and excess kurtosis over realizations and columns, with jackknife errors",
+    "velocity_correlation": "C_vv(k), pooled over realizations in the run (no error)",
+    "fit": "the power-law fit of Phi(t) (exponent, prefactor, sqrt_slope), with jackknife errors",
+}
+
+
+def tidy(data: xr.Dataset | xr.DataTree, observable: str) -> pd.DataFrame:
+    """The statistics of one observable as a long table: one row per number.
+
+    For plotting with pandas or seaborn: one row per (grid point, time, row/layer/..., statistic),
+    with the number in ``value`` and its standard error in ``error``.
+
+    Parameters
+    ----------
+    data : xarray.Dataset or xarray.DataTree
+        A run or sweep dataset (a point file, ``sweep.nc``, a Zarr store opened with xarray, a
+        physical-units copy), or a finite-size tree (every group that has the observable; the
+        table gets a column ``N``).
+    observable : str
+        One of ``stats.TIDY``: ``order_parameter``, ``row_velocity``, ``traction``,
+        ``velocity_correlation``, or ``fit`` (:func:`fit_order_parameter`).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns: the grid coordinates (``xi``, ``kappa_min``, ..., the per-point labels such as
+        ``point_key``), the observable's own coordinates (its time as ``t``, then ``row``,
+        ``layer``, ``component``, ``direction``, ``lag``, where it has them; empty where a
+        variable lacks them), ``variable``, ``statistic`` (``mean``, ``std``,
+        ``excess_kurtosis``, ``value``, ...), ``value``, ``error`` (NaN where there is none),
+        ``realizations`` (the realizations that gave the number, NaN counted out) and
+        ``model_units`` (``""`` for a pure number). In model units whatever the input's units.
+
+    Examples
+    --------
+    >>> import membrane_nb
+    >>> ds = membrane_nb.run("demo", N=8, realizations=3)
+    >>> table = tidy(ds, "order_parameter")
+    >>> list(table.columns)
+    ['t', 'row', 'variable', 'statistic', 'value', 'error', 'realizations', 'model_units']
+    >>> table[table.variable == "order_parameter"].shape[0] == ds.sizes["t_order_parameter"]
+    True
+    """
+    import pandas as pd
+
+    if observable not in TIDY:
+        raise ValueError(f"tidy: observable must be one of {', '.join(TIDY)}, got {observable!r}")
+    if isinstance(data, xr.DataTree):
+        frames = []
+        # the groups (the root repeats what they hold, over N), or the root of a tree without groups
+        for node in [n for n in data.subtree if n is not data] or [data]:
+            ds = node.to_dataset()  # with the coordinates the groups inherit from the root (the grid's)
+            if _tidy_source(observable) in ds:
+                part = _tidy_dataset(ds, observable)
+                for key in ("N",):  # a group of a tree over a shape key: its value as a column
+                    if key in ds.attrs:
+                        part.insert(0, key, ds.attrs[key])
+                frames.append(part)
+        if not frames:
+            raise ValueError(f"tidy: no group of the tree has {_tidy_source(observable)}")
+        return pd.concat(frames, ignore_index=True)
+    if _tidy_source(observable) not in data:
+        raise ValueError(f"tidy: the dataset has no {_tidy_source(observable)} (observe.{_tidy_source(observable)})")
+    return _tidy_dataset(data, observable)
+
+
+def _tidy_source(observable: str) -> str:
+    return "order_parameter" if observable == "fit" else observable
+
+
+def _tidy_dataset(ds: xr.Dataset, observable: str) -> pd.DataFrame:
+    import pandas as pd
+
+    ds = to_model(ds)
+    # every statistic as (variable, statistic, value, error, realizations)
+    parts: list[tuple[str, str, xr.DataArray, xr.DataArray | None, xr.DataArray | None]] = []
+    if observable in ("order_parameter", "row_velocity"):
+        names = ("order_parameter", "row_order_parameter") if observable == "order_parameter" else (observable,)
+        for name in names:
+            if name not in ds:
+                continue
+            da = ds[name]
+            n = da.count(R_DIM)
+            sem = da.std(R_DIM, ddof=1) / np.sqrt(n.where(n > 1))
+            parts.append((name, "mean", da.mean(R_DIM), sem, n))
+    elif observable == "traction":
+        m = traction_moments(ds, errors=ds.sizes[R_DIM] > 1)
+        n = ds["traction"].isel(column=0, drop=True).count(R_DIM)
+        for stat in ("mean", "std", "excess_kurtosis"):
+            parts.append(("traction", stat, m[stat], m.get(f"{stat}_error"), n))
+    elif observable == "velocity_correlation":
+        parts.append(("velocity_correlation", "value", ds["velocity_correlation"], None, None))
+    else:  # fit
+        fit = fit_order_parameter(ds, errors=ds.sizes[R_DIM] > 1)
+        n = ds["order_parameter"].isel(t_order_parameter=0, drop=True).count(R_DIM)
+        for stat in ("exponent", "prefactor", "sqrt_slope"):
+            parts.append(("order_parameter", stat, fit[stat], fit.get(f"{stat}_error"), n))
+    time = f"t_{_tidy_source(observable)}"
+    frames = []
+    for variable, statistic, value, error, count in parts:
+        table = xr.Dataset(
+            {
+                "value": value.drop_attrs(deep=False),
+                "error": (xr.full_like(value, np.nan) if error is None else error).drop_attrs(deep=False),
+                "realizations": (xr.full_like(value, np.nan) if count is None else count.astype(np.float64)),
+            }
+        )
+        scalar = not table.dims  # a run's fit: one row
+        table = table.expand_dims("_one") if scalar else table
+        # rows in the order of the variable's dims (grid axes first), whatever order the dataset has them in
+        frame = table.to_dataframe(dim_order=["_one"] if scalar else list(value.dims)).reset_index()
+        frame = frame.drop(columns=["_one"]) if scalar else frame
+        frame.insert(len(frame.columns) - 3, "variable", variable)
+        frame.insert(len(frame.columns) - 3, "statistic", statistic)
+        units = ds[variable].attrs.get("model_units", "") if statistic != "excess_kurtosis" else ""
+        if observable == "fit":
+            units = {"exponent": "", "prefactor": "t0^-b", "sqrt_slope": "t0^-1/2"}[statistic]
+        frame["model_units"] = units
+        frames.append(frame.rename(columns={time: "t"}))
+    out = pd.concat(frames, ignore_index=True)
+    # the columns in order: grid coordinates and labels, the observable's own, then the numbers
+    numbers = ["variable", "statistic", "value", "error", "realizations", "model_units"]
+    own = [c for c in ("t", "row", "layer", "column", "component", "direction", "lag") if c in out.columns]
+    grid = [c for c in out.columns if c not in numbers and c not in own]
+    return out[grid + own + numbers]

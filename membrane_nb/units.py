@@ -21,6 +21,8 @@ a sweep's point files), where a round trip that is not bit for bit would break a
 
 from __future__ import annotations
 
+from typing import overload
+
 import xarray as xr
 
 from .params import SceneError
@@ -136,6 +138,10 @@ def _dataset_to_physical(ds: xr.Dataset) -> xr.Dataset:
     return out
 
 
+@overload
+def to_physical(data: xr.Dataset) -> xr.Dataset: ...
+@overload
+def to_physical(data: xr.DataTree) -> xr.DataTree: ...
 def to_physical(data: xr.Dataset | xr.DataTree) -> xr.Dataset | xr.DataTree:
     """A copy of a run or sweep dataset (or a sweep's tree) in physical units, with UDUNITS ``units`` attributes.
 
@@ -250,6 +256,10 @@ def _dataset_to_model(ds: xr.Dataset) -> xr.Dataset:
     return out
 
 
+@overload
+def to_model(data: xr.Dataset) -> xr.Dataset: ...
+@overload
+def to_model(data: xr.DataTree) -> xr.DataTree: ...
 def to_model(data: xr.Dataset | xr.DataTree) -> xr.Dataset | xr.DataTree:
     """The inverse of :func:`to_physical`: a copy in model units (a model-units input is returned as is).
 

@@ -36,6 +36,7 @@ PAGES = (
     "README.md",
     "docs/tutorial.md",
     "docs/sweeps.md",
+    "docs/reading.md",
     "docs/examples.md",
     "docs/reproduction.md",
     "docs/speed_accuracy.md",

@@ -60,7 +60,7 @@ def open_input(path: Path) -> tuple[str, xr.Dataset | xr.DataTree]:
         raise SceneError(
             f"{path}: was not written by membrane-nb run or sweep (no scene_yaml attribute); nothing to draw"
         )
-    if "point_key" in ds.data_vars and ds["point_key"].ndim:  # a sweep's point file: its grid dims have length 1
+    if "point_key" in ds.variables and ds["point_key"].ndim:  # a sweep's point file: its grid dims have length 1
         ds = ds.squeeze(list(ds["point_key"].dims), drop=False)
     return "run", ds
 
@@ -145,13 +145,13 @@ def _draw(path: Path, out_dir: Path, select, rows, notes) -> list[Path]:
         raise SceneError(f"{path}: --select and --rows apply to sweeps; this is one run")
     try:
         if kind == "run":
-            from .runs import figures
+            from .runs import figures as run_figures
 
-            figs, stem = _described(figures, data, path), path.stem
+            figs, stem = _described(run_figures, data, path), path.stem
         elif kind == "sweep":
-            from .sweeps import figures
+            from .sweeps import figures as sweep_figures
 
-            figs, stem = _described(figures, data, path, selection, rows, notes), data.attrs["sweep_name"]
+            figs, stem = _described(sweep_figures, data, path, selection, rows, notes), data.attrs["sweep_name"]
         else:
             from .sweeps import NEEDS, figures, finite_size, needs_message
 

@@ -23,6 +23,7 @@ from __future__ import annotations
 import contextlib
 import itertools
 import math
+from collections.abc import Hashable
 from pathlib import Path
 
 import numpy as np
@@ -30,9 +31,10 @@ import xarray as xr
 import yaml
 
 from ..files import atomic_write, raise_held
-from ..io import netcdf_encoding
+from ..io import to_netcdf
 from .grid import Point
 from .layout import (
+    LABELS,
     STATIC,
     Group,
     full_coords,
@@ -105,11 +107,13 @@ class _Schema:
     """What the first point of a group fixes: variable names and kinds, coordinates, attributes."""
 
     def __init__(self, ds: xr.Dataset, gdims: tuple[str, ...]):
-        self.names = list(ds.data_vars)
+        # the per-point labels (string coordinates over the grid dims) are collected like the small variables
+        self.labels = [n for n in LABELS if n in ds.coords]
+        self.names = [*ds.data_vars, *self.labels]
         self.streamed = [n for n in self.names if n not in STATIC and _streamed(ds[n].variable, gdims)]
         self.small = [n for n in self.names if n not in STATIC and n not in self.streamed]
         self.static = {n: ds[n].load() for n in self.names if n in STATIC}
-        self.coords = {n: c.load() for n, c in ds.coords.items() if not set(c.dims) & set(gdims)}
+        self.coords = {str(n): c.load() for n, c in ds.coords.items() if not set(c.dims) & set(gdims)}
         self.attrs = dict(ds.attrs)
         self.var_attrs = {n: dict(ds[n].attrs) for n in self.names}
 
@@ -131,7 +135,7 @@ def _write_group(cfg, group: Group, files: list[Path], target: Path, mode: str) 
     layout = xr.Dataset(dict(schema.static), coords={**schema.coords, **coords.coords})
     layout.attrs.update(sweep_attrs(cfg, schema.attrs, group.name))
     layout.attrs.update(group.values)
-    layout.to_netcdf(target, mode=mode, group=group.name or None, engine="netcdf4", encoding=netcdf_encoding(layout))
+    to_netcdf(layout, target, mode=mode, group=group.name or None)
     small: dict[str, list] = {n: [] for n in schema.small}
     with _no_chunk_cache(), netCDF4.Dataset(target, "a") as nc:
         g = nc.groups[group.name] if group.name else nc
@@ -152,13 +156,12 @@ def _write_group(cfg, group: Group, files: list[Path], target: Path, mode: str) 
             raise_held()  # an interruption held during the write takes effect between points
     dims = group_dims(cfg)
     shape = tuple(coords.sizes[d] for d in dims)
+    values = {n: (dims, np.concatenate(small[n]).reshape(shape), schema.var_attrs[n]) for n in schema.small}
     per_point = xr.Dataset(
-        {n: (dims, np.concatenate(small[n]).reshape(shape), schema.var_attrs[n]) for n in schema.small},
-        coords=coords.coords,
+        {n: v for n, v in values.items() if n not in schema.labels},
+        coords={**coords.coords, **{n: v for n, v in values.items() if n in schema.labels}},
     )
-    per_point.to_netcdf(
-        target, mode="a", group=group.name or None, engine="netcdf4", encoding=netcdf_encoding(per_point)
-    )
+    to_netcdf(per_point, target, mode="a", group=group.name or None)
 
 
 @contextlib.contextmanager
@@ -264,7 +267,7 @@ def _traction_moments(ds: xr.Dataset) -> dict[str, xr.DataArray]:
     return out
 
 
-def _same_shape(name: str, a: xr.Dataset, b: xr.Dataset, gdims: set[str]) -> bool:
+def _same_shape(name: Hashable, a: xr.Dataset, b: xr.Dataset, gdims: set[str]) -> bool:
     """True when variable ``name`` has the same own dims, sizes and coordinates in groups ``a`` and ``b``."""
     own = [d for d in a[name].dims if d not in gdims]
     if name not in b.data_vars or [d for d in b[name].dims if d not in gdims] != own:
@@ -293,9 +296,12 @@ def collected(parts: list[xr.Dataset], cfg, names: list[str], into: str = "sweep
     if keep:
         dims = set().union(*(first[n].dims for n in keep))
         subs = [ds[keep].drop_vars([c for c in ds[keep].coords if not set(ds[c].dims) <= dims]) for ds in parts]
+        # the per-point labels are over the shape key too, like the per-point numbers, even where equal
+        labels = [n for n in LABELS if n in subs[0].coords]
+        subs = [ds.reset_coords(labels) for ds in subs]
         axis = full_coords(cfg)[key]
         root = xr.concat(subs, dim=axis, data_vars="all", coords="different", compat="equals", join="exact")
-        root = root.transpose(*grid_dims(cfg), ...).assign_coords({key: axis})
+        root = root.transpose(*grid_dims(cfg), ...).assign_coords({key: axis}).set_coords(labels)
         # C order: zarr 3.1 scrambles an F-ordered array of strings that covers a chunk exactly
         # (zarr-python issue 3558, fixed by pull request 4116)
         root = root.copy(data={n: np.require(v.values, requirements="C") for n, v in root.data_vars.items()})
@@ -334,7 +340,7 @@ def write_combined(cfg, out_dir: str | Path, path: str | Path) -> Path:
             finally:
                 for ds in parts:
                     ds.close()
-            root.to_netcdf(tmp, mode="a", engine="netcdf4", encoding=netcdf_encoding(root))
+            to_netcdf(root, tmp, mode="a")
     return path
 
 
@@ -350,12 +356,38 @@ def open_sweep(path: str | Path) -> xr.Dataset | xr.DataTree:
     -------
     xarray.Dataset or xarray.DataTree
         The grid axes first in every variable (docs/sweeps.md). A Zarr store's completion marks
-        (``point_done``) are left out. :func:`run_sweep`'s example opens one.
+        (``point_done``) are left out, and its strings have the dtype they have in ``sweep.nc``,
+        ``object`` (zarr-python reads a format-3 store's strings as NumPy's ``StringDType``).
+        :func:`run_sweep`'s example opens one.
     """
     path = Path(path)
     engine = "zarr" if path.is_dir() or path.suffix == ".zarr" else "netcdf4"
     with xr.open_dataset(path, engine=engine) as root:
         tree = "sweep_groups" in root.attrs
+    fix = _as_netcdf_strings if engine == "zarr" else _labels_loaded
     if tree:
-        return xr.open_datatree(path, engine=engine)
-    return xr.open_dataset(path, engine=engine).drop_vars(DONE, errors="ignore")
+        return xr.open_datatree(path, engine=engine).map_over_datasets(fix)
+    return fix(xr.open_dataset(path, engine=engine).drop_vars(DONE, errors="ignore"))
+
+
+def _labels_loaded(ds: xr.Dataset) -> xr.Dataset:
+    """``ds`` with its per-point labels read into memory (a few bytes per grid point).
+
+    xarray (2026.9) reads a netCDF character array lazily through a wrapper that cannot be
+    transposed, so a label over two grid dims or more, read lazily, makes ``transpose``, ``stack``
+    and ``plot.line(hue=...)`` of every variable that carries it fail; loaded, it cannot.
+    """
+    for name in LABELS:
+        if name in ds.coords:
+            ds[name].load()  # in place: every variable of ds carries the loaded label
+    return ds
+
+
+def _as_netcdf_strings(ds: xr.Dataset) -> xr.Dataset:
+    """Strings of NumPy's ``StringDType`` (zarr-python's for format 3) as ``object``, as netCDF gives them."""
+    strings = {n: v.astype(object) for n, v in ds.variables.items() if v.dtype.kind == "T"}
+    if not strings:
+        return ds
+    return ds.assign_coords({n: v for n, v in strings.items() if n in ds.coords}).assign(
+        {n: v for n, v in strings.items() if n not in ds.coords}
+    )

@@ -161,7 +161,7 @@ def _grid_axis(where: str, key: str, values: Any) -> tuple[str, tuple]:
                 raise _err(where, "grid.kappa", f"expected [kappa_min, kappa_max] pairs, got {short(v)}")
             vals.append(tuple(v))
         values = vals
-    seen = []
+    seen: list[Any] = []
     for v in values:
         same = [w for w in seen if _same_value(v, w)]
         if same:

@@ -14,12 +14,13 @@ import contextlib
 import os
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import xarray as xr
 
 from ..engine import DivergenceError
-from ..files import file_lock, partial_prefix
+from ..files import file_lock, note_on, partial_prefix
 from ..io import write_netcdf
 from ..params import SceneError
 from ..restart import CheckpointError, checkpoint_path, discard, execute
@@ -159,6 +160,7 @@ def run_point(
                     with _local_locks():
                         write_netcdf(ds, path, force=True, classic=True)
                     return {"key": key, "status": "relabelled", **idle}
+            assert store is not None  # without a store, "ok" and "other" returned above
             with _local_locks():
                 zarrstore.write_point(cfg, point, ds, Path(store), out)
             return {"key": key, "status": "copied", **idle}
@@ -176,7 +178,7 @@ def run_point(
             discard(ckpt, tidy=False)
             return result, wall
 
-        run = {
+        run: dict[str, Any] = {
             "checkpoint": ckpt,
             "checkpoint_every": checkpoint_every,
             "finish": write,
@@ -390,7 +392,8 @@ def run_sweep(
     client = _connect(scheduler) if scheduler is not None else None  # before anything is created
     try:
         pending = _pending(out_dir, pts, cfg, store)
-        if store is not None:  # in its format, before any point: every writer writes in the store's
+        # in its format (check_store's), before any point: every writer writes in the store's
+        if store is not None and zarr_format is not None:
             zarrstore.create_store(store, out_dir, zarr_format)
     except BaseException:
         if client is not None:
@@ -398,7 +401,14 @@ def run_sweep(
         raise
     bar = _Progress(cfg, len(pts), len(pts) - len(pending), progress)
     failures: list[tuple[Point, DivergenceError]] = []
-    run = {"cfg": cfg, "out_dir": out_dir, "bar": bar, "failures": failures, "ckpt": checkpoint_every, "store": store}
+    run: dict[str, Any] = {
+        "cfg": cfg,
+        "out_dir": out_dir,
+        "bar": bar,
+        "failures": failures,
+        "ckpt": checkpoint_every,
+        "store": store,
+    }
     try:
         if workers is not None or client is not None:
             _run_dask(pending, workers=workers, client=client, retries=retries, **run)
@@ -418,7 +428,7 @@ def run_sweep(
             if isinstance(exc, DivergenceError)
             else "rerun the same command to resume"
         )
-        exc.sweep_note = f"{n} of {len(pts)} points are complete in {out_dir} and kept; {how}"
+        note_on(exc, "sweep_note", f"{n} of {len(pts)} points are complete in {out_dir} and kept; {how}")
         raise
     finally:
         bar.close()

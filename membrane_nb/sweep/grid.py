@@ -50,8 +50,10 @@ class Point:
 class Grid(Protocol):
     """What :func:`points` reads of a sweep (a :class:`~membrane_nb.sweep.config.SweepConfig`)."""
 
-    base: dict
-    grid: tuple[tuple[str, tuple], ...]
+    @property
+    def base(self) -> dict: ...
+    @property
+    def grid(self) -> tuple[tuple[str, tuple], ...]: ...
 
 
 def points(cfg: Grid) -> list[Point]:

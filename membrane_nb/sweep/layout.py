@@ -16,6 +16,7 @@ dataset back.
 from __future__ import annotations
 
 import itertools
+from collections.abc import Hashable
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -25,7 +26,10 @@ from ..observables import unit_attrs
 from ..params import ModelParams
 from .grid import Grid, Point, points
 
-# the variables over the grid dims that point_dataset adds to a run's dataset
+# what point_dataset adds to a run's dataset over the grid dims: labels (strings) and numbers
+# the per-point strings are coordinates, not data variables, so that every reduction of a sweep dataset
+# (mean, std, quantile over "realization", ...) applies to its numbers only
+LABELS = ("point_key", "integrator", "dt_auto")
 PER_POINT = (
     "point_key",
     "dt",
@@ -182,10 +186,11 @@ def point_dataset(run: xr.Dataset, coords: dict, key: str, wall_seconds: float) 
     -------
     xarray.Dataset
         Every variable but the static ones (:data:`STATIC`) gains the grid dims in front. What may
-        differ between points is a variable over the grid dims: ``point_key``, ``dt`` and
-        ``integrator`` the point ran with (and ``dt_auto``, the choice of ``run.dt: auto``), and its
-        wall time and throughput (``timing_*``). The run's attributes are kept, with ``point_key``
-        and ``point_wall_seconds``.
+        differ between points is over the grid dims: the labels (:data:`LABELS`, string coordinates)
+        ``point_key``, the ``integrator`` the point ran with (and ``dt_auto``, the choice of
+        ``run.dt: auto``); the data variables ``dt`` the point ran with, its wall time and
+        throughput (``timing_*``). The run's attributes are kept, with ``point_key`` and
+        ``point_wall_seconds``.
     """
     gdims = coords_dims(coords)
     ones = dict.fromkeys(gdims, 1)
@@ -212,12 +217,13 @@ def point_dataset(run: xr.Dataset, coords: dict, key: str, wall_seconds: float) 
         float(attrs.get("stats_bond_updates_per_second", float("nan"))),
         {"units": "1/s", "long_name": "kernel throughput of the point"},
     )
-    data_vars = {}
+    data_vars: dict[Hashable, xr.Variable] = {}
+    labels: dict[Hashable, xr.Variable] = {}
     for name, var in run.data_vars.items():
         data_vars[name] = var.variable if name in STATIC else var.variable.set_dims({**ones, **var.sizes})
     for name, (value, vattrs) in per_point.items():
-        data_vars[name] = xr.Variable(gdims, np.full((1,) * len(gdims), value), vattrs)
-    ds = xr.Dataset(data_vars, coords={**run.coords, **coords})
+        (labels if name in LABELS else data_vars)[name] = xr.Variable(gdims, np.full((1,) * len(gdims), value), vattrs)
+    ds = xr.Dataset(data_vars, coords={**run.coords, **coords, **labels})
     ds.attrs.update(attrs)
     ds.attrs["point_key"] = key
     ds.attrs["point_wall_seconds"] = float(wall_seconds)

@@ -38,14 +38,16 @@ import shutil
 import threading
 import warnings
 from pathlib import Path
+from typing import Literal, cast
 
 import numpy as np
 import xarray as xr
 
 from ..files import file_lock
+from ..io import narrows_to_int32
 from ..units import UnitsError, require_model_units
 from .grid import points
-from .layout import LOCK_DIR, STATIC, group_coords, group_dims, group_of, groups, region
+from .layout import LABELS, LOCK_DIR, STATIC, group_coords, group_dims, group_of, groups, region
 
 STORE = "sweep.zarr"
 DONE = "point_done"
@@ -121,13 +123,18 @@ def _strings(ds: xr.Dataset, zarr_format: int, widths: dict[str, int] | None = N
     return _fixed_strings(ds, widths) if zarr_format == 2 else _vlen_strings(ds)
 
 
+def _narrowed(variables) -> dict[str, dict]:
+    """The encoding that stores a 64-bit integer variable as ``int32`` when it fits, as ``sweep.nc`` does."""
+    return {str(n): {"dtype": "int32"} for n, v in variables.items() if narrows_to_int32(v)}
+
+
 def _codecs(ds: xr.Dataset, zarr_format: int) -> dict[str, dict]:
     """Format 2: zstd, format 3's default codec (zarr-python's default for format 2 is Blosc)."""
     if zarr_format != 2:
         return {}
     import numcodecs
 
-    return {n: {"compressors": [numcodecs.Zstd(level=0)]} for n in ds.variables}
+    return {str(n): {"compressors": [numcodecs.Zstd(level=0)]} for n in ds.variables}
 
 
 def is_sweep_store(path: Path) -> bool:
@@ -167,7 +174,7 @@ def _template(cfg, group, point_ds: xr.Dataset, zarr_format: int) -> tuple[xr.Da
     gdims = group_dims(cfg)
     shape = tuple(coords.sizes[d] for d in gdims)
     data_vars, encoding, widths = {}, {}, {}
-    for name, var in point_ds.data_vars.items():
+    for name, var in _per_point(point_ds):
         if name in STATIC:
             data_vars[name] = var.variable
             continue
@@ -190,9 +197,13 @@ def _template(cfg, group, point_ds: xr.Dataset, zarr_format: int) -> tuple[xr.Da
     data_vars[DONE] = xr.Variable(gdims, np.zeros(shape, dtype=np.int8), _DONE_ATTRS)
     encoding[DONE] = {"chunks": (1,) * len(gdims)}
     run_coords = {n: c for n, c in point_ds.coords.items() if not set(c.dims) & set(gdims)}
-    ds = _strings(xr.Dataset(data_vars, coords={**run_coords, **coords.coords}), zarr_format, widths)
+    labels = {n: data_vars.pop(n) for n in LABELS if n in data_vars}
+    ds = _strings(xr.Dataset(data_vars, coords={**run_coords, **coords.coords, **labels}), zarr_format, widths)
     for name, codec in _codecs(ds, zarr_format).items():
         encoding.setdefault(name, {}).update(codec)
+    known = {**point_ds.variables, **coords.variables}  # the template's values: the first point's, the grid's
+    for name, e in _narrowed({n: known[n] for n in ds.variables if n in known}).items():
+        encoding.setdefault(name, {}).update(e)
     ds.attrs.update(sweep_attrs(cfg, point_ds.attrs, group.name, into=STORE))
     ds.attrs.update(group.values)
     ds.attrs["sweep_points_sha256"] = fingerprint(cfg)
@@ -203,18 +214,20 @@ def write_point(cfg, point, point_ds: xr.Dataset, store: Path, out_dir: Path) ->
     """Write one point's dataset into its region of ``store`` and mark it done (template first if needed)."""
     group = group_of(cfg, point)
     # the shape keys' dims are the group's; a dataset read from a point file keeps no netCDF encoding
-    point_ds = point_ds.squeeze(list(group.values), drop=True).drop_encoding()
+    # (squeezed, not dropped: the labels over the grid dims would go with drop=True)
+    keys = list(group.values)
+    point_ds = point_ds.squeeze(keys).drop_vars(keys).drop_encoding()
     marker = _marker(out_dir, group.name)
     if not marker.exists():
         _create_template(cfg, group, point_ds, store, out_dir, marker)
     target = _writable(store, group.name, marker)
     gdims = set(group_coords(cfg, group).dims)
     for name, c in point_ds.coords.items():  # as the netCDF combine checks: the same coordinates everywhere
-        if not set(c.dims) & gdims and not _equal(c.values, target.coordinate(name)):
+        if name not in LABELS and not set(c.dims) & gdims and not _equal(c.values, target.coordinate(str(name))):
             raise ValueError(f"{point.label}: coordinate {name} differs from the store's")
     where = region(cfg, point)
     puts = []
-    for name, var in point_ds.data_vars.items():
+    for name, var in _per_point(point_ds):
         if name in STATIC:
             continue
         arr = target.arrays[name]
@@ -233,6 +246,11 @@ def write_point(cfg, point, point_ds: xr.Dataset, store: Path, out_dir: Path) ->
             values = var.values.astype(object)
         else:
             values = np.require(var.values, requirements="C")
+            if arr.dtype.kind == "i" and values.dtype.itemsize > arr.dtype.itemsize:  # stored as int32
+                info = np.iinfo(arr.dtype)
+                if values.size and not (info.min <= values.min() and values.max() <= info.max):
+                    raise ValueError(f"{point.label}: {name} has a value beyond the store's {arr.dtype}")
+                values = values.astype(arr.dtype)
         puts.append((arr, index, values))
     done = (target.arrays[DONE], _cell(cfg, point), np.int8(1))
     try:
@@ -242,8 +260,14 @@ def write_point(cfg, point, point_ds: xr.Dataset, store: Path, out_dir: Path) ->
         loop.run_until_complete(_put_all(puts))
         loop.run_until_complete(_put_all([done]))  # last: the region is complete
         return
-    for arr, index, values in [*puts, done]:  # inside a running loop (a notebook): one by one
-        arr[index] = values
+    for arr, index, value in [*puts, done]:  # inside a running loop (a notebook): one by one
+        arr[index] = value
+
+
+def _per_point(point_ds: xr.Dataset):
+    """``(name, variable)`` of what a point writes into its region: its data variables and labels."""
+    yield from point_ds.data_vars.items()
+    yield from ((n, point_ds.coords[n]) for n in LABELS if n in point_ds.coords)
 
 
 async def _put_all(puts) -> None:
@@ -347,13 +371,16 @@ def done(cfg, store: Path, out_dir: Path) -> set[str]:
     """Keys of the points whose regions are complete in ``store`` (none when it has no template)."""
     import zarr
 
-    keys = set()
+    keys: set[str] = set()
     for group in groups(cfg):
         if not _marker(out_dir, group.name).exists():
             continue
         try:
             g = zarr.open_group(_group_path(store, group.name), mode="r")
-            marks = np.asarray(g[DONE][...])
+            node = g[DONE]
+            if not isinstance(node, zarr.Array):
+                raise KeyError(f"{DONE} is not an array")
+            marks = np.asarray(node[...])
         except (OSError, KeyError, ValueError, FileNotFoundError):
             continue
         keys.update(p.key for p in group.points if marks[_cell(cfg, p)])
@@ -437,7 +464,7 @@ def create_store(store: Path, out_dir: Path, zarr_format: int) -> None:
     with file_lock(out_dir / LOCK_DIR / "store.lock"):
         has = store_format(store)
         if has is None:
-            zarr.open_group(str(store), mode="a", zarr_format=zarr_format)
+            zarr.open_group(str(store), mode="a", zarr_format=cast(Literal[2, 3], zarr_format))
         elif has != zarr_format:  # another sweep created it meanwhile
             raise FileExistsError(_other_format(store, has, zarr_format))
 
@@ -466,9 +493,10 @@ def finish(cfg, store: Path) -> Path:
             finally:
                 for ds in parts:
                     ds.close()
+            encoding = _codecs(root, zarr_format)
+            for name, e in _narrowed(root.variables).items():
+                encoding.setdefault(name, {}).update(e)
             root = _strings(root, zarr_format)
-            root.to_zarr(
-                store, mode="a", consolidated=False, zarr_format=zarr_format, encoding=_codecs(root, zarr_format)
-            )
+            root.to_zarr(store, mode="a", consolidated=False, zarr_format=zarr_format, encoding=encoding)
         zarr.consolidate_metadata(str(store))
     return store
