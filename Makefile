@@ -4,7 +4,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: setup demo test test-all golden mutants lint format bench clean reproduce docs docs-figures sweep-figures
+.PHONY: setup demo test check test-all golden mutants lint format bench clean reproduce docs docs-figures sweep-figures
 
 setup: $(STAMP)
 
@@ -37,7 +37,15 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(VENV)/bin/ruff check membrane_nb tests benchmarks docs/examples
 	$(VENV)/bin/mypy
-	$(PY) -m pytest -q -m "not validate"
+	$(PY) -m pytest -q -m "not validate" --durations=20
+
+# the fast tier for the edit loop: ruff, mypy and the tests marked fast (tests/conftest.py FAST_MODULES:
+# the physics, the inputs, the golden datasets, the file conventions), stopping at the first failure;
+# about a minute on 2 cores. make test (CI) runs everything.
+check: $(STAMP)
+	$(VENV)/bin/ruff check membrane_nb tests benchmarks docs/examples
+	$(VENV)/bin/mypy
+	$(PY) -m pytest -q -x -m "fast and not validate" --durations=10
 
 # everything, with the tests marked validate: paper-scale checks, two more kill variants (about 2 minutes more)
 test-all: $(STAMP)

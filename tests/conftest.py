@@ -30,3 +30,45 @@ def tiny_scene(**overrides):
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
+
+
+# The fast tier (`make check`, `pytest -m fast`): the modules that check the physics (forces, the
+# exact chain, the streams, the golden datasets), the inputs and the file conventions, in about a
+# minute on 2 cores, for the edit loop. `make test` (CI) runs everything; docs/testing.md says which
+# guarantee each module checks.
+FAST_MODULES = (
+    "test_forces",
+    "test_lattice",
+    "test_dynamics",
+    "test_disorder",
+    "test_rng",
+    "test_known_answers",
+    "test_observables",
+    "test_scene",
+    "test_inputs",
+    "test_stats",
+    "test_units",
+    "test_layout",
+    "test_golden",
+    "test_precision",
+    "test_threads",
+    "test_extremes",
+    "test_properties",
+    "test_hostile_input",
+    "test_autodt",
+    "test_reproducibility",
+    "test_failures",
+    "test_bench",
+    "test_fuzz_cli",
+    "test_cf",
+)
+
+
+def pytest_collection_modifyitems(config, items):
+    here = os.path.dirname(__file__)
+    missing = [m for m in FAST_MODULES if not os.path.exists(os.path.join(here, f"{m}.py"))]
+    if missing:
+        raise pytest.UsageError(f"tests/conftest.py FAST_MODULES names no test file: {', '.join(missing)}")
+    for item in items:
+        if item.path.stem in FAST_MODULES:
+            item.add_marker(pytest.mark.fast)
