@@ -4,13 +4,16 @@ The scene's deterministic dynamics (sigma set to 0, two realizations) are run fo
 time at a ladder of time steps dt_k = G / (n0 2^k), where G is the largest step that divides
 ``t_end``, every observation time and the PIV interval, and n0 makes dt_0 the largest such step
 within the stability bound c0 / (4 kappa_max). Step doubling gives the error of each step for
-each integrator of order p (Euler 1, Heun 2):
+each integrator of order p (Euler 1, Heun 2; ``Integrator.order``):
 
     err(dt) = ||V(dt) - V(dt/2)|| / ||V(dt/2)|| / (2^p - 1),
 
 with V the drift velocity field at the end of the pilot, the quantity every velocity observable is
-built from. The cheapest (integrator, dt) with err <= ``run.tolerance`` wins (a Heun step costs
-``HEUN_COST`` Euler steps). The choice and its estimate are recorded in the dataset attributes.
+built from. The candidates are the registered integrators (:data:`membrane_nb.integrators.INTEGRATORS`,
+those with ``auto`` set and, for ``run.backend: cuda``, device kernels), in registry order; the
+cheapest (integrator, dt) with err <= ``run.tolerance`` wins, a step costing ``Integrator.cost``
+Euler steps (Heun: ``integrators.HEUN_COST``). The choice and its estimate are recorded in the
+dataset attributes.
 The pilot measures the time-discretisation error only, not the statistical error of the noise.
 """
 
@@ -23,10 +26,10 @@ from fractions import Fraction
 import numpy as np
 
 from .dynamics import advance, drift_velocity
+from .integrators import INTEGRATORS
 from .params import ObserveParams, Scene, SceneError
 from .state import init_state
 
-HEUN_COST = 2.5  # measured: docs/performance.md
 PILOT_TIME = 50.0  # [t0]; the fastest transients (relaxation of the initial kicks) are inside it
 MAX_HALVINGS = 10
 
@@ -102,7 +105,8 @@ def choose(scene: Scene) -> tuple[float, str | None, str]:
 
     best = None
     notes = []
-    for integrator, order, cost in (("euler", 1, 1.0), ("heun", 2, HEUN_COST)):
+    candidates = [i for i in INTEGRATORS.values() if i.auto and (run.backend != "cuda" or i.on_device)]
+    for integrator, order, cost in ((i.name, i.order, i.cost) for i in candidates):
         for k in range(MAX_HALVINGS):
             n = n0 * 2**k
             coarse, fine = velocity(integrator, n), velocity(integrator, 2 * n)
@@ -116,7 +120,7 @@ def choose(scene: Scene) -> tuple[float, str | None, str]:
                 break
     if best is None:
         raise SceneError(
-            f"run.tolerance: {tol:g} is not reached by either integrator with dt down to "
+            f"run.tolerance: {tol:g} is not reached by any integrator with dt down to "
             f"{float(G / (n0 * 2 ** (MAX_HALVINGS - 1))):g}; give run.dt explicitly"
         )
     _, integrator, dt, err = best

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .integrators import INTEGRATORS
 from .state import State
 from .threads import over_realizations
 
@@ -79,9 +80,7 @@ def _call(kernel, state: State, args: tuple, clock: Clock | None) -> float:
 
 
 def _cpu_steps(state: State, nsteps: int, clock: Clock | None) -> float:
-    from .kernels.step import advance_euler, advance_heun
-
-    kernel = advance_heun if state.scene.run.integrator == "heun" else advance_euler
+    kernel = INTEGRATORS[state.scene.run.integrator].kernel()
     c = state.const
     args = (
         state.u,

@@ -14,6 +14,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from .integrators import INTEGRATORS
 from .params import Scene, SceneError
 
 GIB = 2.0**30
@@ -52,7 +53,7 @@ def estimate(scene: Scene) -> dict[str, float]:
         bonds += R * 2 * C * f64 + R * B * f64 + (R * B * isz if isz != f64 else 0)  # shifts, rest lengths
         setup = 3 * R * B * f64  # rest_lengths(): difference vectors and their squares
     threads = max(1, os.cpu_count() or 1)
-    per_thread = (8 * C if r.integrator == "heun" else 0) * isz + 20 * N * isz
+    per_thread = INTEGRATORS[r.integrator].scratch * 2 * C * isz + 20 * N * isz
     # one observation: spring forces, their float64 copy, the drift velocity, positions
     scratch = threads * per_thread + R * 2 * C * (isz + 3 * f64)
     if o.velocity == "piv":

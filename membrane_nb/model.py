@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import drives
 from .lattice import Lattice
 from .params import ModelParams
 from .rng import Stream, stream_key
@@ -109,31 +110,17 @@ def rest_lengths(lat: Lattice, shift: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(np.sqrt((d**2).sum(axis=1)).reshape(R, N - 1, 2, N))
 
 
-def _decay(n: np.ndarray, xi: float) -> np.ndarray:
-    """exp(-n / xi) for each row, from the C library's ``exp`` one value at a time.
-
-    Not ``np.exp``: NumPy picks its float64 ``exp`` by the processor (an AVX-512 loop of its own
-    where the CPU has it, the C library's elsewhere), and the two differ in the last bit for some
-    arguments, so that the same seed gave other numbers on an AVX-512 machine. The C library's
-    ``exp`` is the one every machine has; N calls cost microseconds.
-    """
-    return np.array([math.exp(-float(k) / xi) for k in n], dtype=np.float64)
-
-
 def drive_profile(model: ModelParams) -> np.ndarray:
-    """(N,) float64: mean active force along x on each row [f0] (negative: towards the wound)."""
-    n = np.arange(model.N)
-    if model.drive == "ldm":
-        return np.where(n == 0, -model.F0, 0.0)
-    return -model.F0 * _decay(n, model.xi)
+    """(N,) float64: mean active force along x on each row [f0] (negative: towards the wound).
+
+    The ``model.drive`` entry of :data:`membrane_nb.drives.DRIVES` computes it (:func:`drives.row_force`).
+    """
+    return drives.row_force(model)
 
 
 def noise_weight(model: ModelParams) -> np.ndarray:
-    """(N,) float64: A_n, the noise variance factor of each row (1 on row 0 for ldm)."""
-    n = np.arange(model.N)
-    if model.drive == "ldm":
-        return np.where(n == 0, 1.0, 0.0)
-    return _decay(n, model.xi)
+    """(N,) float64: A_n, the noise variance factor of each row (1 on row 0 for ldm), from the drive's entry."""
+    return drives.row_noise_weight(model)
 
 
 def noise_amplitude(model: ModelParams, dt: float) -> tuple[np.ndarray, int]:

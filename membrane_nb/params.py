@@ -13,9 +13,9 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 
-DRIVES = ("ldm", "pm")
+from .integrators import INTEGRATORS, on_device
+
 FAR_EDGES = ("free", "fixed")
-INTEGRATORS = ("euler", "heun")
 PRECISIONS = ("float64", "float32")
 BACKENDS = ("cpu", "cuda")
 VELOCITIES = ("drift", "piv")
@@ -140,6 +140,29 @@ def _meta(units: str, doc: str, kind: str = "", allowed: str = "") -> dict:
     return {"units": units, "doc": doc, "kind": kind, "allowed": allowed}
 
 
+class _DriveMeta(Mapping):
+    """The metadata of ``model.drive`` (as :func:`_meta`'s), whose allowed values and meaning are
+    read from the drive registry (:mod:`membrane_nb.drives`) when asked: a drive registered after
+    import is listed by the scene docs and the sweep files like the built-in ones."""
+
+    _keys = ("units", "doc", "kind", "allowed")
+
+    def __getitem__(self, key: str) -> str:
+        from .drives import DRIVES
+
+        if key == "doc":
+            return "; ".join(f"{name}: {d.doc}" for name, d in DRIVES.items())
+        if key == "allowed":
+            return ", ".join(DRIVES)
+        return {"units": "", "kind": "str"}[key]
+
+    def __iter__(self):
+        return iter(self._keys)
+
+    def __len__(self) -> int:
+        return len(self._keys)
+
+
 def _num(x: float) -> str:
     """``x`` for a message: as ``:g`` writes it when that reads back as ``x``, else every digit.
 
@@ -173,7 +196,7 @@ class ModelParams:
     )
     drive: str = field(
         default="ldm",
-        metadata=_meta("", "ldm: row 0 only; pm: every row, A_n = exp(-n/xi)", "str", ", ".join(DRIVES)),
+        metadata=_DriveMeta(),
     )
     kappa: tuple[float, float] = field(
         default=(0.25, 0.75),
@@ -211,7 +234,13 @@ class ModelParams:
         for key in ("F0", "sigma", "delta"):
             v = getattr(self, key)
             _require(math.isfinite(v) and v >= 0, f"model.{key}", f"must be a finite number >= 0, got {short(v)}")
-        _require(self.drive in DRIVES, "model.drive", f"must be one of {', '.join(DRIVES)}, got {short(self.drive)}")
+        from .drives import DRIVES  # here: the registry, with the drives registered since import
+
+        _require(
+            isinstance(self.drive, str) and self.drive in DRIVES,
+            "model.drive",
+            f"must be one of {', '.join(DRIVES)}, got {short(self.drive)}",
+        )
         _require(
             self.far_edge in FAR_EDGES,
             "model.far_edge",
@@ -270,7 +299,8 @@ class RunParams:
         metadata=_meta("1", "relative error allowed on the drift velocity", "float", "> 0, only with `dt: auto`"),
     )
     integrator: str = field(
-        default="euler", metadata=_meta("", "Euler-Maruyama or stochastic Heun", "str", ", ".join(INTEGRATORS))
+        default="euler",
+        metadata=_meta("", " or ".join(i.doc for i in INTEGRATORS.values()), "str", ", ".join(INTEGRATORS)),
     )
     precision: str = field(
         default="float64", metadata=_meta("", "precision of state and kernels", "str", ", ".join(PRECISIONS))
@@ -301,7 +331,7 @@ class RunParams:
             f"must be a number >= 0, got {short(self.t_end)}",
         )
         _require(
-            self.integrator in INTEGRATORS,
+            isinstance(self.integrator, str) and self.integrator in INTEGRATORS,
             "run.integrator",
             f"must be one of {', '.join(INTEGRATORS)}, got {short(self.integrator)}",
         )
@@ -314,6 +344,12 @@ class RunParams:
             self.backend in BACKENDS,
             "run.backend",
             f"must be one of {', '.join(BACKENDS)}, got {short(self.backend)}",
+        )
+        _require(
+            self.backend != "cuda" or INTEGRATORS[self.integrator].on_device,
+            "run.backend",
+            f"cuda has no kernels for run.integrator: {self.integrator}; use run.backend: cpu, "
+            f"or an integrator with device kernels ({', '.join(on_device())})",
         )
         for key in ("realizations",):
             v = getattr(self, key)

@@ -381,12 +381,12 @@ def cell_quantity(ds: xr.Dataset, name: str) -> xr.DataArray:
                 f"cell quantity {name} needs the drift velocity (observe.velocity: drift); this run has "
                 f"{ds.attrs['velocity_definition'].split(':')[0]} velocities, which include the noise"
             )
-        from .scene import load_scene, parse_stored_yaml
+        from .drives import row_force
+        from .scene import stored_scene
 
-        m = load_scene(parse_stored_yaml(ds.attrs["scene_yaml"])).model
+        m = stored_scene(ds.attrs["scene_yaml"]).model
         row = np.arange(ds.sizes["cell"]) // m.N
-        drive = np.exp(-row / m.xi) if m.drive == "pm" else (row == 0).astype(np.float64)
-        force_x = xr.DataArray(-m.F0 * drive, dims="cell")
+        force_x = xr.DataArray(row_force(m)[row], dims="cell")  # the engine's F_ave, from the drive's entry
         out = force_x - m.c0 * vx if name == "traction_x" else -m.c0 * vy
     units, long_name = CELL_QUANTITIES[name]
     attrs = {"units": "1"} if units == "1" else {"units": "1", "model_units": units}  # as the observables

@@ -1,16 +1,18 @@
 """One-dimensional references for the mean row velocity (linear, homogeneous, noise-free limit).
 
 The lattice then behaves like the chain c0 du_n/dt = kappa0 (u_{n+1} - 2 u_n + u_{n-1}) + F_n with
-free ends. ``chain_velocity`` solves that chain exactly; ``continuum_velocity`` evaluates the
-paper's Eqs. 3 (PM) and 4 (LDM) with x = n + 1/2 (the free edge is a mirror half a row outside
-row 0) and, for PM, the amplitude F0 exp(1/(2 xi)) that puts the row forces at x = n + 1/2
-(docs/model.md).
+free ends. ``chain_velocity`` solves that chain exactly; ``continuum_velocity`` evaluates a drive's
+continuum reference (``Drive.theory`` of :class:`membrane_nb.drives.Drive`): the paper's Eqs. 3 (PM,
+``drives.eq3_pm``) and 4 (LDM, ``drives.eq4_ldm``) with x = n + 1/2 (the free edge is a mirror half a
+row outside row 0) and, for PM, the amplitude F0 exp(1/(2 xi)) that puts the row forces at
+x = n + 1/2 (docs/model.md).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from scipy.special import erf, erfc
+
+from . import drives
 
 
 def chain_velocity(N: int, kappa0: float, c0: float, force: np.ndarray, t: float) -> np.ndarray:
@@ -54,11 +56,12 @@ def chain_velocity(N: int, kappa0: float, c0: float, force: np.ndarray, t: float
 def continuum_velocity(
     drive: str, n: np.ndarray, t: float, F0: float, c0: float, kappa0: float, xi: float = 5.0
 ) -> np.ndarray:
-    """Eq. 4 (LDM) or Eq. 3 (PM) at x = n + 1/2 for the infinite sheet [a0/t0].
+    """The drive's continuum reference at x = n + 1/2 for the infinite sheet [a0/t0]: Eq. 4 (LDM), Eq. 3 (PM).
 
     Parameters
     ----------
-    drive : {"ldm", "pm"}
+    drive : str
+        A registered drive with a ``theory`` (``"ldm"``, ``"pm"``); a ValueError otherwise.
     n : array
         Rows.
     t : float
@@ -86,13 +89,7 @@ def continuum_velocity(
     >>> bool(np.isclose(v[0], -np.exp(-1 / 16) / np.sqrt(np.pi), rtol=1e-14))
     True
     """
-    x = np.asarray(n, dtype=float) + 0.5
-    if drive == "ldm":
-        return -F0 / np.sqrt(c0 * np.pi * kappa0) * np.exp(-c0 * x**2 / (4 * kappa0 * t)) / np.sqrt(t)
-    F0p = F0 * np.exp(0.5 / xi)
-    xt, tau = x / xi, kappa0 * t / (c0 * xi**2)
-    return (
-        -(F0p / (2 * c0))
-        * np.exp(tau - xt)
-        * (1 + erf((xt - 2 * tau) / (2 * np.sqrt(tau))) + np.exp(2 * xt) * erfc((xt + 2 * tau) / (2 * np.sqrt(tau))))
-    )
+    entry = drives.get(drive)
+    if entry.theory is None:
+        raise ValueError(f"drive {drive} has no continuum reference (Drive.theory)")
+    return entry.theory(n, t, F0, c0, kappa0, xi)

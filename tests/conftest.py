@@ -61,6 +61,7 @@ FAST_MODULES = (
     "test_bench",
     "test_fuzz_cli",
     "test_cf",
+    "test_integrators",
 )
 
 

@@ -11,29 +11,33 @@ PKG = Path(__file__).resolve().parents[1] / "membrane_nb"
 ALLOWED = {
     "kernels": {"kernels"},
     "rng": set(),
-    "params": set(),
+    "params": {"drives", "integrators"},  # model.drive, run.integrator checked against their registries
+    # the integrator registry: order, cost, buffers; kernels named as strings, imported when first run
+    "integrators": set(),
+    "drives": set(),
     "files": set(),
-    "memory": {"params"},
+    "memory": {"integrators", "params"},
     "lattice": set(),
-    "model": {"kernels", "lattice", "params", "rng"},
+    "model": {"drives", "kernels", "lattice", "params", "rng"},
     "observables": {"lattice", "params"},
     "threads": {"files", "kernels"},
     "state": {"lattice", "memory", "model", "params", "rng"},
-    "dynamics": {"kernels", "state", "threads"},
+    "dynamics": {"integrators", "kernels", "state", "threads"},
     "observer": {"dynamics", "observables", "params", "state"},
     "checkpoint": {"dynamics", "files", "observables", "observer", "params", "scene", "state"},
     "progress": set(),
-    "engine": {"checkpoint", "cuda", "dynamics", "model", "observer", "params", "progress", "state"},
+    "engine": {"checkpoint", "cuda", "dynamics", "model", "observer", "params", "progress", "result", "state"},
     # the optional GPU layer: device kernels from the CPU's sources, a state's arrays on the device
-    "cuda": {"cuda", "kernels", "params", "threads"},
-    "io": {"engine", "files", "observables", "params", "threads"},
+    "cuda": {"cuda", "integrators", "kernels", "params", "threads"},
+    "result": {"params"},  # RunResult: what a run gives, before io makes it a dataset
+    "io": {"files", "observables", "params", "result", "threads"},
     "scene": {"params", "autodt", "observables"},
-    "autodt": {"dynamics", "params", "state"},
-    "stats": {"scene", "units"},
+    "autodt": {"dynamics", "integrators", "params", "state"},
+    "stats": {"drives", "scene", "units"},
     "units": {"observables", "params"},  # UnitsError is a SceneError; to_model restores the units note
-    "theory": set(),
-    "figures": {"figures", "files", "io", "params", "progress", "scene", "stats", "sweep", "theory", "units"},
-    "restart": {"checkpoint", "dynamics", "engine", "files", "io", "observables", "params", "scene", "units"},
+    "theory": {"drives"},  # continuum_velocity: the drive's Drive.theory
+    "figures": {"drives", "figures", "files", "io", "params", "progress", "scene", "stats", "sweep", "theory", "units"},
+    "restart": {"checkpoint", "dynamics", "engine", "files", "io", "observables", "params", "result", "scene", "units"},
     "api": {"io", "scene", "params", "progress", "restart"},
     "sweep": {
         "engine",

@@ -18,6 +18,7 @@ import time
 
 import numpy as np
 
+from ..integrators import INTEGRATORS
 from ..params import SceneError
 from ..threads import _signals_after
 
@@ -77,8 +78,8 @@ def bytes_per_realization(state) -> int:
 
 
 def _buffers(state) -> int:
-    """Displacement buffers per realization: u and the new u, and u* for Heun."""
-    return 3 if state.scene.run.integrator == "heun" else 2
+    """Displacement buffers per realization: the integrator's ``device_buffers`` (u, the new u; u* for Heun)."""
+    return INTEGRATORS[state.scene.run.integrator].device_buffers
 
 
 class DeviceState:
@@ -126,7 +127,8 @@ class DeviceState:
         self._k = kernels.kernels(isinstance(state.kappa, np.ndarray), isinstance(state.rest, np.ndarray))
         self._launch = kernels.launch
         self._compile_for = kernels.compile_for
-        self._heun = state.scene.run.integrator == "heun"
+        self._integrator = INTEGRATORS[state.scene.run.integrator]
+        self._kernels = {name: getattr(self._k, name) for name in self._integrator.device_kernels}
         self.max_chunk_steps = MAX_CHUNK_STEPS
         self._arrays: dict | None = None  # one block's device arrays, allocated once
         self._view: dict | None = None  # the resident block's views of them
@@ -229,33 +231,24 @@ class DeviceState:
 
     def _advance_block(self, state, r0: int, r1: int, nsteps: int, clock) -> float:
         c = state.const
-        k, launch = self._k, self._launch
-        half = c.dt_c0 / (c.dt_c0 + c.dt_c0) * c.dt_c0  # as the CPU's advance_heun computes it
+        launch = self._launch
         a = self._block_arrays(state, r0, r1)
         cells = (r1 - r0) * state.u[0, 0].size
         u, kap, rest, status = a["u"], a["kappa"], a["rest"], a["status"]
         common = (a["drive"], a["amp"], c.n_noise, c.n_mobile, a["keys"])
+        assert self._integrator.device_step is not None  # params refuses the others with run.backend: cuda
+        one_step = self._integrator.device_step(c, kap, rest, common, status)
+        kernel = self._kernels
         cur = self._current
         t0 = None
         for s in range(nsteps):
-            step = state.step + s
-            if self._heun:
-                star, nxt = (cur + 1) % 3, (cur + 2) % 3  # u, u* and the new u rotate through 3 buffers
-                pred = (u[cur], u[star], kap, rest, *common, step, c.dt_c0, c.h, c.tiny, status)
-                corr = (u[cur], u[star], u[nxt], kap, rest, *common, step, half, c.h, c.tiny, c.limit, status)
-                if t0 is None:
-                    self._compile("heun_predict", pred, clock)
-                    self._compile("heun_correct", corr, clock)
-                    t0 = time.perf_counter()
-                launch(k.heun_predict, cells, *pred)
-                launch(k.heun_correct, cells, *corr)
-            else:
-                nxt = 1 - cur
-                args = (u[cur], u[nxt], kap, rest, *common, step, c.dt_c0, c.h, c.tiny, c.limit, status)
-                if t0 is None:
-                    self._compile("euler", args, clock)
-                    t0 = time.perf_counter()
-                launch(k.euler, cells, *args)
+            nxt, launches = one_step(u, cur, state.step + s)  # the buffers rotate (integrators.py)
+            if t0 is None:
+                for name, args in launches:
+                    self._compile(name, args, clock)
+                t0 = time.perf_counter()
+            for name, args in launches:
+                launch(kernel[name], cells, *args)
             cur = nxt
         # the status copy waits for the last launch, so the time includes all the stepping
         status.copy_to_host(state.status[r0:r1])

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
+from ..drives import DRIVES
 from ..files import atomic_write, check_output_file, claim_output
 from ..params import SceneError
 from ..stats import CELL_QUANTITIES, cell_quantity
@@ -153,7 +154,8 @@ def movie(
             ds_cells = ds.sizes["cell"]
             N = int(round(math.sqrt(ds_cells)))
             attrs_v = one["velocity"].attrs
-            driven_edge = ds.attrs.get("drive") == "ldm"
+            entry = DRIVES.get(str(ds.attrs.get("drive")))  # a file of a drive not registered here: none
+            edge_rows = entry.edge_rows if entry is not None else 0
         finally:
             ds.close()
 
@@ -184,8 +186,10 @@ def movie(
                 f"{len(keep) * w_px * h_px * 4 / 2**30:.1f} GiB of memory; lower --max-frames or --width, or write .mp4"
             )
         values = colour.values
-        # the driven edge of the LDM carries the drive's traction: scale the colours by the other rows
-        bulk = np.arange(ds_cells) // N > 0 if (driven_edge and quantity.startswith("traction")) else slice(None)
+        # the driven edge rows (the LDM's row 0; Drive.edge_rows) carry the drive's traction: scale the colours by
+        # the other rows
+        rows_in_scale = np.arange(ds_cells) // N >= min(edge_rows, N - 1)
+        bulk = rows_in_scale if (edge_rows and quantity.startswith("traction")) else slice(None)
         lo, hi, cmap, extend = colour_scale(values[:, bulk], quantity)
         plt = plt_()
         dpi = 100

@@ -2,7 +2,8 @@
 
 Each panel is drawn only when its variables are in the dataset:
 
-- 2a ``row_velocity``: -<V_X> against row, with Eq. 4 (LDM) or Eq. 3 (PM) and the exact discrete chain;
+- 2a ``row_velocity``: -<V_X> against row, with the drive's continuum curve (Eq. 4 for LDM, Eq. 3 for PM;
+  ``Drive.theory``) and the exact discrete chain;
 - 2b ``row_order_parameter``: the phi_n kymograph over row and time;
 - 2c ``order_parameter``: Phi(t) with t^(1/2) and t fits;
 - 3/4 ``traction``: P(T_X), P(T_Y) on a log scale per layer, with Gaussian fits;
@@ -15,14 +16,16 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
+from ..drives import get as get_drive
+from ..drives import row_force
 from ..params import SceneError
-from ..scene import load_scene, parse_stored_yaml
+from ..scene import stored_scene
 from ..theory import chain_velocity, continuum_velocity
 from .common import at_time, plt_, unit_of
 
 
 def _scene(ds):
-    return load_scene(parse_stored_yaml(ds.attrs["scene_yaml"]))  # bounded, with room for a stored scene
+    return stored_scene(ds.attrs["scene_yaml"])  # bounded, with room for a stored scene
 
 
 def fig2a(ds, plt):
@@ -32,20 +35,22 @@ def fig2a(ds, plt):
     v = -ds["row_velocity"].mean("realization")
     times = ds["t_row_velocity"]
     n = ds["row"].values
-    force = -m.F0 * (np.exp(-n / m.xi) if m.drive == "pm" else (n == 0).astype(float))
+    drive = get_drive(m.drive)
+    force = row_force(m)[n]
     fig, ax = plt.subplots(figsize=(5, 3.6))
     for i, t in enumerate(v["t_row_velocity"].values):
         if t <= 0:
             continue
         line = ax.semilogy(n, v.isel(t_row_velocity=i), "o", ms=3, label=f"engine, {at_time(t, times)}")[0]
-        ax.semilogy(
-            n,
-            -continuum_velocity(m.drive, n, t, m.F0, m.c0, kappa0, m.xi),
-            "-",
-            color=line.get_color(),
-            lw=1,
-            label=f"Eq. {'3' if m.drive == 'pm' else '4'}, {at_time(t, times)}",
-        )
+        if drive.theory is not None:
+            ax.semilogy(
+                n,
+                -continuum_velocity(m.drive, n, t, m.F0, m.c0, kappa0, m.xi),
+                "-",
+                color=line.get_color(),
+                lw=1,
+                label=f"{drive.equation}, {at_time(t, times)}",
+            )
         ax.semilogy(
             n, -chain_velocity(m.N, kappa0, m.c0, force, t), ":", color=line.get_color(), lw=1.5, label="exact chain"
         )
