@@ -12,7 +12,7 @@ import xarray as xr
 from .io import to_dataset
 from .params import Scene, SceneError
 from .progress import bar
-from .restart import discard, execute
+from .restart import Plan, discard, execute
 from .scene import DEFAULT_SCENE, load_scene, require_observables
 
 
@@ -97,8 +97,7 @@ def run(
     if checkpoint is not None and checkpoint_every is None:
         checkpoint_every = "auto"
     with bar(sc.name, enabled=progress) as report:
-        ds = execute(
-            sc,
+        plan = Plan(
             checkpoint=checkpoint,
             checkpoint_every=checkpoint_every,
             continue_from=continue_from,
@@ -108,6 +107,7 @@ def run(
             # inside the run's signal handling: Ctrl-C while the dataset is built keeps a check-point
             finish=lambda result: to_dataset(result, include_timing=include_timing),
         )
+        ds = execute(sc, plan)
     if checkpoint is not None:
         discard(checkpoint)
     return ds

@@ -154,7 +154,7 @@ def ieee_bound(precision: str = "float64", n: int = 128, reps: int = 20_000, rep
 
 
 @dataclass(frozen=True)
-class Path:
+class KernelPath:
     """A kernel path measured as a ratio to LDM Euler (N = 128) in the same precision and run.
 
     ``target`` is (float64, float32); ``upper`` means the ratio must stay at or below it.
@@ -171,11 +171,11 @@ class Path:
 # N = 128 unless the path changes it; the reference is LDM Euler of the same precision.
 PATH_R = 2
 PATHS = (
-    Path("epsilon", "bond-length disorder, epsilon = 0.3", {"epsilon": 0.3}, (0.90, 0.90)),
-    Path("pm", "PM (noise on every cell)", {"drive": "pm"}, (0.70, 0.55)),
-    Path("heun", "Heun, per step", {"integrator": "heun"}, (0.50, 0.50)),
-    Path("n32", "N = 32 (per bond)", {"N": 32}, (0.85, 0.85)),
-    Path("n512", "N = 512 (per bond)", {"N": 512}, (1 / 0.85, 1 / 0.85), upper=True),
+    KernelPath("epsilon", "bond-length disorder, epsilon = 0.3", {"epsilon": 0.3}, (0.90, 0.90)),
+    KernelPath("pm", "PM (noise on every cell)", {"drive": "pm"}, (0.70, 0.55)),
+    KernelPath("heun", "Heun, per step", {"integrator": "heun"}, (0.50, 0.50)),
+    KernelPath("n32", "N = 32 (per bond)", {"N": 32}, (0.85, 0.85)),
+    KernelPath("n512", "N = 512 (per bond)", {"N": 512}, (1 / 0.85, 1 / 0.85), upper=True),
 )
 FLOAT32_TARGET = 3.5  # float32 / float64 LDM
 

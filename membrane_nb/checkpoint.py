@@ -102,10 +102,10 @@ def _same_scene(text: str, scene) -> bool:
     import yaml
 
     from .params import SceneError
-    from .scene import load_scene, parse_stored_yaml
+    from .scene import stored_scene
 
     try:
-        other = load_scene(parse_stored_yaml(text))
+        other = stored_scene(text)
     except (SceneError, yaml.YAMLError, TypeError, ValueError):
         return False
     return (other.model, other.run, other.observe) == (scene.model, scene.run, scene.observe)

@@ -81,13 +81,9 @@ def _parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--force", action="store_true", help="overwrite an existing output file")
     _add_progress(r)
-    r.add_argument(
-        "--checkpoint-every",
-        type=_seconds,
-        nargs="?",
-        const="auto",
-        metavar="SECONDS",
-        help="write OUTPUT.checkpoint every SECONDS of wall time (without a value: 300, longer if a save "
+    _add_checkpoint_every(
+        r,
+        "write OUTPUT.checkpoint every SECONDS of wall time (without a value: 300, longer if a save "
         "takes over 1%% of that) and on SIGTERM, SIGHUP or Ctrl-C; the same command resumes from it",
     )
     r.add_argument("--fresh", action="store_true", help="discard OUTPUT.checkpoint and start from t = 0")
@@ -171,13 +167,9 @@ def _parser() -> argparse.ArgumentParser:
         "netCDF-C) or 3 (zarr-python 3, xarray); default: an existing store's, else 2",
     )
     _add_progress(w, "points")
-    w.add_argument(
-        "--checkpoint-every",
-        type=_seconds,
-        nargs="?",
-        const="auto",
-        metavar="SECONDS",
-        help="check-point every running point into the folder every SECONDS (without a value: as for run); "
+    _add_checkpoint_every(
+        w,
+        "check-point every running point into the folder every SECONDS (without a value: as for run); "
         "a rerun continues from them",
     )
     return p
@@ -191,6 +183,11 @@ def _add_progress(p: argparse.ArgumentParser, over: str = "steps") -> None:
         help=f"a progress bar over {over} on standard error, or none (default: a bar when standard error "
         "is a terminal)",
     )
+
+
+def _add_checkpoint_every(p: argparse.ArgumentParser, help: str) -> None:
+    """``--checkpoint-every [SECONDS]`` of ``run`` and ``sweep``: seconds > 0, or ``auto`` without a value."""
+    p.add_argument("--checkpoint-every", type=_seconds, nargs="?", const="auto", metavar="SECONDS", help=help)
 
 
 def _progress(args) -> bool:
@@ -258,7 +255,7 @@ def _run_claimed(args, scene, out: str, inputs: list) -> int:
     from .io import to_dataset, write_netcdf
     from .params import SceneError
     from .progress import bar
-    from .restart import checkpoint_path, discard, execute
+    from .restart import Plan, checkpoint_path, discard, execute
     from .scene import require_observables
     from .stats import summary_lines
 
@@ -286,8 +283,7 @@ def _run_claimed(args, scene, out: str, inputs: list) -> int:
     try:
         with bar(scene.name, enabled=_progress(args)) as report:
             try:
-                ds, path = execute(
-                    scene,
+                plan = Plan(
                     checkpoint=ckpt,
                     checkpoint_every=args.checkpoint_every,
                     continue_from=args.continue_from,
@@ -296,6 +292,7 @@ def _run_claimed(args, scene, out: str, inputs: list) -> int:
                     finish=write,
                     finished_note=f"{out} had been written completely before",
                 )
+                ds, path = execute(scene, plan)
             except CheckpointError as exc:
                 raise SceneError(f"{exc}; pass --fresh to discard it and start from t = 0") from None
         for line in summary_lines(ds):

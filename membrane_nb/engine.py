@@ -13,7 +13,6 @@ import contextlib
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -23,36 +22,10 @@ from .dynamics import PERIOD_TWO_RATIO, Clock, DivergenceError, InstabilityError
 from .model import Disorder
 from .observer import Observer
 from .params import Scene
+from .result import RunResult
 from .state import init_state
 
 __all__ = ["Ensemble", "RunResult", "DivergenceError", "InstabilityError", "PERIOD_TWO_RATIO"]
-
-
-@dataclass
-class RunResult:
-    """Raw output of a run, before it becomes an ``xarray.Dataset`` (see ``io``).
-
-    Attributes
-    ----------
-    scene : Scene
-    realizations : (R,) int
-        Global realization indices.
-    data : dict of str to ndarray
-        One array per recorded variable, dims as in ``observables.VARIABLES``.
-    times : dict of str to (T,) float64
-        Observation times [t0] of each recorded observable.
-    stats : dict
-        Wall, kernel and compilation time and the kernel throughput of the run.
-    device : str or None
-        The GPU's name with ``run.backend: cuda``, else None.
-    """
-
-    scene: Scene
-    realizations: np.ndarray
-    data: dict[str, np.ndarray]
-    times: dict[str, np.ndarray]
-    stats: dict = field(default_factory=dict)
-    device: str | None = None
 
 
 def _of_state(name: str, synced: bool = False) -> property:

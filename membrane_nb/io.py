@@ -17,8 +17,8 @@ import numpy as np
 import xarray as xr
 
 from . import observables as obs
-from .engine import RunResult
 from .files import atomic_write, check_output_file
+from .result import RunResult
 
 
 def provenance() -> dict[str, str]:

@@ -18,6 +18,7 @@ import dataclasses
 import numbers
 from collections import defaultdict
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -27,13 +28,15 @@ from . import __version__
 from . import observables as obs
 from .checkpoint import CheckpointError, Periodic, stale_partials
 from .dynamics import host_changed
-from .engine import Ensemble, RunResult
+from .engine import Ensemble
 from .files import check_output_file
 from .params import Scene, SceneError
+from .result import RunResult
 from .units import ROUND_TRIP, UnitsError, require_model_units
 
 __all__ = [
     "CheckpointError",
+    "Plan",
     "execute",
     "resume",
     "discard",
@@ -87,16 +90,15 @@ def resume(ens: Ensemble, path: str | Path, tidy: bool = True) -> bool:
 
 
 def _stored_scene(ds, path: Path, flag: str = "--continue-from") -> Scene:
-    from .scene import load_scene, parse_stored_yaml
+    from .scene import stored_scene
 
     text = ds.attrs.get("scene_yaml")
     if not text:
         raise SceneError(f"{flag} {path}: not a run file of membrane_nb (no scene_yaml attribute)")
-    try:
-        scene = load_scene(parse_stored_yaml(text))  # bounded: the file may come from anywhere
+    try:  # bounded: the file may come from anywhere
+        return stored_scene(text, str(ds.attrs["scene_name"]) if "scene_name" in ds.attrs else None)
     except SceneError as exc:
         raise SceneError(f"{flag} {path}: its stored scene is not valid here ({exc})") from None
-    return dataclasses.replace(scene, name=str(ds.attrs.get("scene_name", scene.name)))
 
 
 def _differences(a, b, prefix: str) -> list[str]:
@@ -279,24 +281,12 @@ def _nearest(times: np.ndarray, t: float) -> int:
     return min(near, key=lambda k: abs(times[k] - t))
 
 
-def execute(
-    scene: Scene,
-    *,
-    checkpoint: str | Path | None = None,
-    checkpoint_every: float | str | None = None,
-    continue_from: str | Path | None = None,
-    progress: Callable[[int, int], None] | None = None,
-    say: Callable[[str], None] | None = None,
-    finish: Callable[[RunResult], Any] | None = None,
-    finished_note: str | None = None,
-    tidy: bool = True,
-    continue_flag: str = "--continue-from",
-) -> Any:
-    """Run ``scene`` to its end: resumed, check-pointed or continued as asked.
+@dataclass(frozen=True)
+class Plan:
+    """How a run is carried out around the engine: check-points, continuation, output, notices.
 
-    Parameters
+    Attributes
     ----------
-    scene : Scene
     checkpoint : path, optional
         The check-point file. If it exists the run resumes from it (``say`` is told); with
         ``checkpoint_every`` the run writes it every that many seconds of wall time and before
@@ -309,64 +299,92 @@ def execute(
     continue_from : path, optional
         A finished run's file to continue (see :func:`continue_from_file`); ignored when a
         check-point is resumed from (it is later still).
+    continue_flag : str
+        How messages about ``continue_from`` name it (``--continue-from``, or ``continue_from``
+        for a caller in Python).
     progress : callable, optional
         ``progress(step, end)``, from the resumed step on.
     say : callable, optional
-        Receives the one-line notice of a resumption.
+        Receives the one-line notice of a resumption or a continuation.
     finish : callable, optional
         ``finish(result)`` builds and writes the output; with check-points it runs while signals
         are still held, so that one arriving after the last step waits for it (and, when
         ``finished_note`` is not given, for a check-point of the final state). Its return value
-        is returned.
+        is what :func:`execute` returns.
     finished_note : str, optional
         What an interruption that waited for ``finish`` says (e.g. that the output is whole).
     tidy : bool
         Remove the temporary files of a killed check-point write before resuming (see
         :func:`discard`).
-    continue_flag : str
-        How messages about ``continue_from`` name it (``--continue-from``, or ``continue_from``
-        for a caller in Python).
+
+    Raises
+    ------
+    SceneError
+        ``checkpoint_every`` is not a number of seconds > 0 or ``"auto"``, or is given without
+        ``checkpoint``.
+    """
+
+    checkpoint: str | Path | None = None
+    checkpoint_every: float | str | None = None
+    continue_from: str | Path | None = None
+    continue_flag: str = "--continue-from"
+    progress: Callable[[int, int], None] | None = None
+    say: Callable[[str], None] | None = None
+    finish: Callable[[RunResult], Any] | None = None
+    finished_note: str | None = None
+    tidy: bool = True
+
+    def __post_init__(self) -> None:
+        every = self.checkpoint_every
+        if every is None:
+            return
+        if self.checkpoint is None:
+            raise SceneError("checkpoint_every: needs a check-point file (checkpoint=PATH)")
+        if isinstance(every, str) and every == "auto":
+            return
+        ok = isinstance(every, numbers.Real) and not isinstance(every, (bool, np.bool_))
+        if isinstance(every, str) or not (ok and 0 < every < float("inf")):
+            raise SceneError(f"checkpoint_every: must be a number of seconds > 0 or 'auto', got {every!r}")
+
+    @property
+    def interval(self) -> float | None:
+        """The check-point interval in seconds; None for ``"auto"`` (or without check-points)."""
+        every = self.checkpoint_every
+        return None if every is None or isinstance(every, str) else float(every)
+
+
+def execute(scene: Scene, plan: Plan | None = None) -> Any:
+    """Run ``scene`` to its end: resumed, check-pointed or continued as ``plan`` says.
 
     Returns
     -------
-    RunResult, or what ``finish`` returned.
+    RunResult, or what ``plan.finish`` returned.
 
     Raises
     ------
     CheckpointError
         The check-point present cannot be resumed from; nothing was run.
     SceneError
-        ``continue_from`` cannot be continued by ``scene``.
+        ``plan.continue_from`` cannot be continued by ``scene``.
     """
-    if checkpoint_every is not None and checkpoint is None:
-        raise SceneError("checkpoint_every: needs a check-point file (checkpoint=PATH)")
-    auto = isinstance(checkpoint_every, str) and checkpoint_every == "auto"
-    every: float | None = None  # the interval in seconds; None for "auto" (or without check-points)
-    if checkpoint_every is not None and not auto:
-        ok = isinstance(checkpoint_every, numbers.Real) and not isinstance(checkpoint_every, (bool, np.bool_))
-        if isinstance(checkpoint_every, str) or not (ok and 0 < checkpoint_every < float("inf")):
-            raise SceneError(f"checkpoint_every: must be a number of seconds > 0 or 'auto', got {checkpoint_every!r}")
-        every = float(checkpoint_every)
-    if checkpoint_every is not None and checkpoint is not None:  # (checkpoint_every without checkpoint: refused)
-        check_output_file(checkpoint, force=True, what="checkpoint", example="run.ckpt")
+    plan = plan if plan is not None else Plan()
+    ckpt = plan.checkpoint
+    if plan.checkpoint_every is not None and ckpt is not None:
+        check_output_file(ckpt, force=True, what="checkpoint", example="run.ckpt")
     ens = Ensemble(scene)
-    resumed = checkpoint is not None and resume(ens, checkpoint, tidy=tidy)
-    if resumed:
-        if say is not None:
-            say(
-                f"resuming from t = {ens.time:g} (step {ens.step} of {scene.run.n_steps}) with check-point {checkpoint}"
-            )
-    elif continue_from is not None:
-        continue_from_file(ens, continue_from, continue_flag)
-        if say is not None:
-            say(f"continuing {continue_from} from t = {ens.time:g} to t_end = {scene.run.t_end:g}")
-    if checkpoint_every is None or checkpoint is None:
-        result = ens.run(progress=progress)
-        return finish(result) if finish is not None else result
-    periodic = Periodic(checkpoint, every)
+    if ckpt is not None and resume(ens, ckpt, tidy=plan.tidy):
+        if plan.say is not None:
+            plan.say(f"resuming from t = {ens.time:g} (step {ens.step} of {scene.run.n_steps}) with check-point {ckpt}")
+    elif plan.continue_from is not None:
+        continue_from_file(ens, plan.continue_from, plan.continue_flag)
+        if plan.say is not None:
+            plan.say(f"continuing {plan.continue_from} from t = {ens.time:g} to t_end = {scene.run.t_end:g}")
+    finish = plan.finish if plan.finish is not None else (lambda result: result)
+    if plan.checkpoint_every is None or ckpt is None:
+        return finish(ens.run(progress=plan.progress))
+    periodic = Periodic(ckpt, plan.interval)
     with periodic:  # signals are held until the output is written, not only while stepping
-        result = ens.run(progress=progress, checkpoints=periodic)
-        value = finish(result) if finish is not None else result
-        if finished_note is not None:
-            periodic.finished(finished_note)
+        value = finish(ens.run(progress=plan.progress, checkpoints=periodic))
+        if plan.finished_note is not None:
+            periodic.finished(plan.finished_note)
     return value

@@ -423,6 +423,22 @@ def parse_stored_yaml(text: str) -> Any:
     return _parse(text, MAX_STORED_NODES)
 
 
+def stored_scene(text: str, name: str | None = None) -> Scene:
+    """The scene that a file of the package stores, from its ``scene_yaml`` text.
+
+    The one way the package rebuilds a scene from a run's file or a check-point: the YAML is
+    parsed as :func:`parse_stored_yaml` bounds it, checked as any scene, and named ``name`` (a
+    file's ``scene_name``) when given.
+
+    Raises
+    ------
+    SceneError
+        The text is not a valid scene here (one line).
+    """
+    scene = load_scene(parse_stored_yaml(text))
+    return dataclasses.replace(scene, name=name) if name else scene
+
+
 def _parse(text: str, max_nodes: int | None) -> Any:
     try:
         # what yaml.safe_load does, with the composed tree counted and checked first

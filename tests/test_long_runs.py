@@ -210,7 +210,7 @@ def test_ctrl_c_in_python_writes_the_checkpoint_and_run_resumes_and_removes_it(t
             signal.raise_signal(signal.SIGINT)
 
     with pytest.raises(KeyboardInterrupt) as exc:
-        restart.execute(sc, checkpoint=ckpt, checkpoint_every=3600, progress=interrupt_once)
+        restart.execute(sc, restart.Plan(checkpoint=ckpt, checkpoint_every=3600, progress=interrupt_once))
     saved = checkpoint_step(ckpt)
     assert saved >= 150 and f"check-point {ckpt} kept at t = {saved * 0.1:g}" in exc.value.kept_note
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handlers put back
@@ -230,7 +230,7 @@ def test_a_checkpoint_inside_a_piv_interval_keeps_the_start_state_it_waits_on(tm
     first.run(stop_step=stop)
     first.save_checkpoint(tmp_path / "c.npz")
     assert (40 <= stop < 50) == bool(first.observer.piv_saved)
-    resumed = restart.execute(sc, checkpoint=tmp_path / "c.npz")
+    resumed = restart.execute(sc, restart.Plan(checkpoint=tmp_path / "c.npz"))
     direct = Ensemble(sc).run()
     for k in direct.data:
         assert direct.data[k].tobytes() == resumed.data[k].tobytes(), k
@@ -242,7 +242,7 @@ def test_the_progress_callback_of_a_resumed_run_starts_at_the_resumed_step(tmp_p
     first.run(stop_step=37)
     first.save_checkpoint(tmp_path / "c.npz")
     seen = []
-    restart.execute(sc, checkpoint=tmp_path / "c.npz", progress=lambda s, e: seen.append((s, e)))
+    restart.execute(sc, restart.Plan(checkpoint=tmp_path / "c.npz", progress=lambda s, e: seen.append((s, e))))
     assert seen[0] == (37, 100) and seen[-1] == (100, 100)
 
 
@@ -654,7 +654,7 @@ def test_a_failed_save_is_reported_once_and_the_run_goes_on(tmp_path, monkeypatc
         real(*args)
 
     monkeypatch.setattr(checkpoint, "save", full_disk_after_two)
-    result = restart.execute(sc, checkpoint=tmp_path / "c.npz", checkpoint_every=1e-9)
+    result = restart.execute(sc, restart.Plan(checkpoint=tmp_path / "c.npz", checkpoint_every=1e-9))
     err = capsys.readouterr().err
     assert len(calls) > 3 and err.count("\n") == 1
     assert f"check-point {tmp_path / 'c.npz'} could not be written (No space left on device)" in err

@@ -79,12 +79,12 @@ def test_the_combined_file_does_not_depend_on_the_order_points_finish(tiny, tmp_
     out = tmp_path / "shuffled"
     out.mkdir()
     for i in order:
-        assert run_point(cfg, pts[i], str(out))["status"] == "ran"
+        assert run_point(cfg, pts[i], str(out)).status == "ran"
     path = run_sweep(cfg, out, progress=False)  # every point is there: only the combine runs
     zout = tmp_path / "shuffled-zarr"
     zout.mkdir()
     for i in order[::-1]:
-        assert run_point(cfg, pts[i], str(zout), store=str(zout / "sweep.zarr"))["status"] == "ran"
+        assert run_point(cfg, pts[i], str(zout), store=str(zout / "sweep.zarr")).status == "ran"
     zpath = run_sweep(cfg, zout, progress=False, fmt="zarr")
     with xr.open_zarr(zpath) as z, xr.open_dataset(tmp / "nc" / "sweep.nc") as b:
         _same(z.load(), b.load())
@@ -199,7 +199,7 @@ def test_zarr_resume_runs_only_points_not_marked_done_and_ends_equal(tiny, tmp_p
 
     def counting(*args, **kwargs):
         info = real_run(*args, **kwargs)
-        ran.append(info["status"])
+        ran.append(info.status)
         return info
 
     import membrane_nb.sweep.driver as driver
@@ -386,7 +386,7 @@ def test_a_diverging_point_does_not_stop_the_others_and_the_bar_counts_it(tmp_pa
     # a divergence is the point's result, not a fault: returned, so that dask does not retry it
     cfg = load_sweep(sweep)
     info = run_point(cfg, points(cfg)[0], str(tmp_path / "out"))
-    assert info["status"] == "diverged" and "diverged" in info["note"]
+    assert info.status == "diverged" and "diverged" in info.note
 
 
 def test_a_sweep_on_workers_prints_where_the_dashboard_is(tmp_path):
@@ -419,7 +419,7 @@ def test_point_files_of_a_sweep_over_other_keys_are_relabelled_not_recomputed(ti
 
     def recording(cfg_, point, *args, **kwargs):
         info = real(cfg_, point, *args, **kwargs)
-        statuses[point.key] = info["status"]
+        statuses[point.key] = info.status
         return info
 
     import membrane_nb.sweep.driver as driver

@@ -11,8 +11,11 @@ whatever the executor, the number of workers or the number of restarts.
 from __future__ import annotations
 
 import contextlib
+import enum
+import math
 import os
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +26,7 @@ from ..engine import DivergenceError
 from ..files import file_lock, note_on, partial_prefix
 from ..io import write_netcdf
 from ..params import SceneError
-from ..restart import CheckpointError, checkpoint_path, discard, execute
+from ..restart import CheckpointError, Plan, checkpoint_path, discard, execute
 from ..units import UnitsError, require_model_units
 from . import zarrstore
 from .combine import write_combined
@@ -36,21 +39,64 @@ LOCK_FILE = ".sweep.lock"  # held while sweep.nc is checked and written
 CONNECT_TIMEOUT_S = 10
 
 
-def _point_file(path: Path, key: str, coords: dict) -> str:
-    """What ``path`` holds: ``""`` (no finished point file of ``key``), ``"ok"`` (one labelled with
-    ``coords``) or ``"other"`` (one labelled for another grid: the same result, to relabel)."""
+class Status(str, enum.Enum):
+    """What :func:`run_point` did with a point (a ``str``: ``Status.RAN == "ran"``)."""
+
+    RAN = "ran"  # computed here and written
+    EXISTS = "exists"  # its point file (or its region of the store) was already there
+    COPIED = "copied"  # its finished point file copied into the Zarr store
+    RELABELLED = "relabelled"  # a point file of a sweep over other grid keys, given this sweep's labels
+    DIVERGED = "diverged"  # the run diverged: a result, not a fault (``note`` says how)
+    BUSY = "busy"  # another process holds its lock (only without ``wait``)
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """The outcome of one grid point (:func:`run_point`).
+
+    Attributes
+    ----------
+    key : str
+        The point's key (``point-<key>.nc``).
+    status : Status
+    wall_seconds, bond_updates_per_second : float
+        The point's wall time [s] and kernel throughput [1/s]; NaN unless it ran here.
+    resumed_from_step : int
+        The step of the check-point it resumed from (0: none).
+    note : str
+        Why a check-point was not used, or how the run diverged; empty otherwise.
+    """
+
+    key: str
+    status: Status
+    wall_seconds: float = math.nan
+    bond_updates_per_second: float = math.nan
+    resumed_from_step: int = 0
+    note: str = ""
+
+
+class PointFile(enum.Enum):
+    """What a point's file holds (:func:`_point_file`)."""
+
+    NONE = "none"  # no finished point file of the point
+    OURS = "ours"  # one labelled with this sweep's coordinates
+    OTHER = "other"  # one labelled for another grid: the same result, to relabel
+
+
+def _point_file(path: Path, key: str, coords: dict) -> PointFile:
+    """What ``path`` holds for point ``key`` of a sweep whose grid coordinates there are ``coords``."""
     if not path.exists():
-        return ""
+        return PointFile.NONE
     try:
         with xr.open_dataset(path, engine="netcdf4") as ds:
             if ds.attrs.get("point_key") != key:
-                return ""
+                return PointFile.NONE
             require_model_units(ds, str(path), "a sweep's point files stay in model units; move this copy out")
-            return "ok" if labelled_as(ds, coords) else "other"
+            return PointFile.OURS if labelled_as(ds, coords) else PointFile.OTHER
     except UnitsError:
         raise
     except (OSError, ValueError, RuntimeError):
-        return ""
+        return PointFile.NONE
 
 
 def _lock_path(out_dir: Path, key: str) -> Path:
@@ -90,7 +136,7 @@ def run_point(
     wait: bool = False,
     checkpoint_every: float | None = None,
     store: str | None = None,
-) -> dict:
+) -> Outcome:
     """Run one grid point and write its dataset to ``out_dir/point-<key>.nc`` (or into ``store``).
 
     Idempotent and safe for concurrent use: the point is run under an
@@ -122,13 +168,8 @@ def run_point(
 
     Returns
     -------
-    dict with ``key``, ``status`` (``"ran"``, ``"exists"``, ``"copied"`` (from its point
-    file into the store), ``"relabelled"`` (a point file written by a sweep over other grid keys,
-    rewritten with this sweep's coordinates), ``"diverged"`` (``note`` says how) or, without
-    ``wait``, ``"busy"``), ``wall_seconds`` and
-    ``bond_updates_per_second`` (NaN unless the point ran here), ``resumed_from_step`` (0
-    unless a check-point was resumed from) and ``note`` (why a check-point was not used, or
-    empty).
+    Outcome
+        Its :class:`Status` says what was done; see :class:`Outcome` for the rest.
     """
     from ..io import to_dataset
 
@@ -136,34 +177,32 @@ def run_point(
     out = Path(out_dir)
     path = out / point.filename
     ckpt = checkpoint_path(path)
-    nan = float("nan")
-    idle = {"wall_seconds": nan, "bond_updates_per_second": nan, "resumed_from_step": 0, "note": ""}
     coords = point_coords(cfg, point)
     with file_lock(_lock_path(out, key), blocking=wait) as held:
         if not held:
-            return {"key": key, "status": "busy", **idle}
+            return Outcome(key, Status.BUSY)
         # temporary files of killed writes are removed for the whole folder, before and after the
         # sweep (_clean_partials); looking for them here would list the folder once per point
         if store is not None and zarrstore.is_done(cfg, point, Path(store), out):
             discard(ckpt, tidy=False)
-            return {"key": key, "status": "exists", **idle}
+            return Outcome(key, Status.EXISTS)
         found = _point_file(path, key, coords)
-        if found:
+        if found is not PointFile.NONE:
             discard(ckpt, tidy=False)  # left by a process killed between writing the point and removing it
-            if store is None and found == "ok":
-                return {"key": key, "status": "exists", **idle}
+            if store is None and found is PointFile.OURS:
+                return Outcome(key, Status.EXISTS)
             with xr.open_dataset(path, engine="netcdf4") as ds:
                 ds = ds.load()
-            if found == "other":  # written by a sweep over other grid keys: the same result
+            if found is PointFile.OTHER:  # written by a sweep over other grid keys: the same result
                 ds = relabel(ds, coords)
                 if store is None:
                     with _local_locks():
                         write_netcdf(ds, path, force=True, classic=True)
-                    return {"key": key, "status": "relabelled", **idle}
-            assert store is not None  # without a store, "ok" and "other" returned above
+                    return Outcome(key, Status.RELABELLED)
+            assert store is not None  # without a store, both kinds of point file returned above
             with _local_locks():
                 zarrstore.write_point(cfg, point, ds, Path(store), out)
-            return {"key": key, "status": "copied", **idle}
+            return Outcome(key, Status.COPIED)
         t0 = time.perf_counter()
         scene = checked_scene(key, point.raw)
 
@@ -178,31 +217,25 @@ def run_point(
             discard(ckpt, tidy=False)
             return result, wall
 
-        run: dict[str, Any] = {
-            "checkpoint": ckpt,
-            "checkpoint_every": checkpoint_every,
-            "finish": write,
-            "finished_note": "",
-            "tidy": False,
-        }
+        plan = Plan(checkpoint=ckpt, checkpoint_every=checkpoint_every, finish=write, finished_note="", tidy=False)
         note = ""
         try:
             try:
-                result, wall = execute(scene, **run)
+                result, wall = execute(scene, plan)
             except CheckpointError as exc:
                 note = f"{exc}; removed, the point ran from t = 0"
                 discard(ckpt, tidy=False)
-                result, wall = execute(scene, **run)
+                result, wall = execute(scene, plan)
         except DivergenceError as exc:  # a result, not a fault: dask must not retry it
-            return {"key": key, **idle, "status": "diverged", "note": str(exc)}
-    return {
-        "key": key,
-        "status": "ran",
-        "wall_seconds": wall,
-        "bond_updates_per_second": result.stats["bond_updates_per_second"],
-        "resumed_from_step": result.stats["resumed_from_step"],
-        "note": note,
-    }
+            return Outcome(key, Status.DIVERGED, note=str(exc))
+    return Outcome(
+        key,
+        Status.RAN,
+        wall_seconds=wall,
+        bond_updates_per_second=result.stats["bond_updates_per_second"],
+        resumed_from_step=result.stats["resumed_from_step"],
+        note=note,
+    )
 
 
 def _clean_partials(out_dir: Path) -> None:
@@ -451,15 +484,15 @@ def _pending(out_dir: Path, pts: list[Point], cfg: SweepConfig, store: Path | No
         (out_dir / LOCK_DIR).mkdir(exist_ok=True)
         done = zarrstore.done(cfg, store, out_dir)
         return [p for p in pts if p.key not in done]
-    return [p for p in pts if _point_file(out_dir / p.filename, p.key, point_coords(cfg, p)) != "ok"]
+    return [p for p in pts if _point_file(out_dir / p.filename, p.key, point_coords(cfg, p)) is not PointFile.OURS]
 
 
-def _report(p: Point, info: dict, bar: _Progress) -> None:
+def _report(p: Point, info: Outcome, bar: _Progress) -> None:
     """Say when a point resumed from its check-point, or why its check-point was not used."""
-    if info["resumed_from_step"]:
-        bar.write(f"{p.label}: resumed from its check-point at step {info['resumed_from_step']}")
-    if info["note"]:
-        bar.write(f"{p.label}: {info['note']}")
+    if info.resumed_from_step:
+        bar.write(f"{p.label}: resumed from its check-point at step {info.resumed_from_step}")
+    if info.note:
+        bar.write(f"{p.label}: {info.note}")
 
 
 def _run_serial(pending: list[Point], *, cfg, out_dir: Path, bar, failures, ckpt, store, wait: bool) -> list[Point]:
@@ -471,14 +504,14 @@ def _run_serial(pending: list[Point], *, cfg, out_dir: Path, bar, failures, ckpt
     return busy
 
 
-def _account(p: Point, info: dict, bar: _Progress, failures: list) -> bool:
+def _account(p: Point, info: Outcome, bar: _Progress, failures: list) -> bool:
     """Report a point's outcome on the bar; True when another process holds it (run it later)."""
-    if info["status"] == "diverged":
-        failures.append((p, DivergenceError(info["note"])))
+    if info.status is Status.DIVERGED:
+        failures.append((p, DivergenceError(info.note)))
         bar.fail()
         return False
     _report(p, info, bar)
-    if info["status"] == "busy":
+    if info.status is Status.BUSY:
         return True
     bar.done()
     return False
@@ -516,7 +549,7 @@ def batches(pending: list[Point], slots: int) -> list[list[Point]]:
     return out
 
 
-def run_points(cfg: SweepConfig, batch: list[Point], out_dir: str, *args) -> list[dict]:
+def run_points(cfg: SweepConfig, batch: list[Point], out_dir: str, *args) -> list[Outcome]:
     """:func:`run_point` for each point of ``batch`` in turn (one dask task)."""
     return [run_point(cfg, p, out_dir, *args) for p in batch]
 
