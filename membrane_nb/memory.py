@@ -5,8 +5,11 @@ fit in the memory this process can use is refused with the estimate and what
 is available (a one-line :class:`MemoryLimitError`), instead of a
 ``MemoryError`` half-way through the disorder draws or a run killed by the
 system. The estimate follows the engine's allocations (``model.draw_disorder``,
-``state.init_state``, ``kernels.step``, ``io.to_dataset``); tests compare it
-with the peak that ``tracemalloc`` measures.
+``state.init_state``, ``kernels.step``, ``io.to_dataset``); the recorded
+observables come from the observable registry (each variable's dims and dtype,
+:func:`membrane_nb.observables.record_bytes`), so a new observable is counted
+without a change here. Tests compare the estimate with the peak that
+``tracemalloc`` measures.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from . import observables as obs
 from .integrators import INTEGRATORS
 from .params import Scene, SceneError
 
@@ -34,10 +38,12 @@ def estimate(scene: Scene) -> dict[str, float]:
         tables, per-bond stiffness and rest lengths, equilibrium shifts and the
         temporaries of their computation), ``scratch`` (per-thread kernel
         buffers and the force and velocity fields of one observation),
-        ``records`` (the timed observables twice, as recorded and stacked into
-        the dataset, and the network tables and the final state) and ``total``, the peak: state
-        and the lasting per-bond arrays plus the largest of the parts that do
-        not live at the same time.
+        ``records`` (every variable of the enabled observables as the dataset
+        holds it, plus the per-time arrays of the time-dependent ones, still
+        alive when they are stacked) and ``total``, the peak: state and the
+        lasting per-bond arrays plus the largest of the parts that do not live
+        at the same time (the draw's temporaries; the run's scratch with the
+        timed observables recorded so far; the records at the end).
     """
     m, r, o = scene.model, scene.run, scene.observe
     N, R = m.N, r.realizations
@@ -58,20 +64,12 @@ def estimate(scene: Scene) -> dict[str, float]:
     scratch = threads * per_thread + R * 2 * C * (isz + 3 * f64)
     if o.velocity == "piv":
         scratch += 2 * R * 2 * C * f64  # start states waiting for their end step
-    rec = 0  # the timed observables, one array per observation time
-    if o.row_velocity is not None:
-        rec += len(o.row_velocity.times) * R * N * f64
-    if o.order_parameter is not None:
-        rec += len(o.order_parameter.times) * R * (N + 1) * f64
-    if o.traction is not None:
-        rec += len(o.traction.times) * R * len(o.traction.layers) * N * 2 * f64
-    if o.velocity_correlation is not None:
-        rec += (len(o.velocity_correlation.times) + 1) * 3 * (o.velocity_correlation.max_lag + 1) * f64
-    if o.snapshot is not None:
-        rec += len(o.snapshot.times) * R * C * 2 * 2 * f64
-    network = 2 * R * B * f64 + R * C * 2 * f64 + 2 * B * f64 if o.network else 0
-    final = R * 2 * C * isz if o.final_state else 0
-    records = 2 * rec + network + final  # at the end: as recorded, stacked, and the network tables
+    held = obs.record_bytes(scene)  # per enabled observable, its variables as the dataset holds them
+    # during the run: the timed observables, one array per observation time (constants once)
+    rec = sum(b for key, b in held.items() if obs.OBSERVABLES[key].timed)
+    # at the end: the dataset's arrays, and the per-time arrays of each time-dependent variable
+    # that np.stack copied into them (untimed observables are computed from the final state)
+    records = sum(held.values()) + sum(obs.record_bytes(scene, timed_only=True).values())
     # the peak: what lives throughout, plus the larger of the draw's temporaries and the run's
     peak = state + bonds + max(setup, scratch + rec, records)
 

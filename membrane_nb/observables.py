@@ -53,19 +53,30 @@ def unit_attrs(model_units: str) -> dict[str, str]:
     return {"units": "1"} if model_units == "1" else {"units": "1", "model_units": model_units}
 
 
+# Variable.dtype of a variable held in the run's precision (run.precision: float32 or float64)
+RUN_PRECISION = "run.precision"
+
+
 @dataclass(frozen=True)
 class Variable:
-    """One dataset variable: name, dims, model units and long name."""
+    """One dataset variable: name, dims, model units, long name and the dtype of its array.
+
+    ``dtype`` is a NumPy dtype name, or :data:`RUN_PRECISION` for an array in the run's
+    precision; the memory estimate counts the variable's bytes from it (:func:`record_bytes`).
+    """
 
     name: str
     dims: tuple[str, ...]
     model_units: str
     long_name: str
+    dtype: str = "float64"
 
     def __post_init__(self) -> None:
         if not self.model_units:
             raise ValueError(f"variable {self.name} has no units")
         unit_attrs(self.model_units)  # a known model unit
+        if self.dtype != RUN_PRECISION:
+            np.dtype(self.dtype)  # a NumPy dtype
 
     @property
     def attrs(self) -> dict[str, str]:
@@ -303,6 +314,7 @@ OBSERVABLES: dict[str, Observable] = {
                 ("direction", "lag"),
                 "1",
                 "number of cell pairs per realization behind each velocity_correlation value",
+                "int64",
             ),
             constant=("velocity_correlation_pairs",),
         ),
@@ -323,7 +335,7 @@ OBSERVABLES: dict[str, Observable] = {
             None,
             "the quenched network (bonds, stiffness, rest lengths)",
             "`true`",
-            _V("bond_cell", ("bond", "end"), "1", "flat cell index of each end of a bond"),
+            _V("bond_cell", ("bond", "end"), "1", "flat cell index of each end of a bond", "int64"),
             _V("bond_stiffness", (_R, "bond"), "f0/a0", "bond stiffness kappa_ij"),
             _V("bond_rest_length", (_R, "bond"), "a0", "bond rest length a0_ij"),
             _V("position0", (_R, "cell", "component"), "a0", "equilibrium position (after the epsilon shift)"),
@@ -340,12 +352,14 @@ OBSERVABLES: dict[str, Observable] = {
                 (_R, "cell", "component"),
                 "a0",
                 "displacement u from the perfect lattice at t_end, in the run's precision",
+                RUN_PRECISION,
             ),
             _V(
                 "final_step",
                 (),
                 "1",
                 "steps done at t_end: the counter of the random streams' next step",
+                "int64",
             ),
         ),
     )
@@ -360,13 +374,20 @@ class Coordinate:
     """An index or label coordinate of a dataset dim, declared once.
 
     ``values(scene)`` gives its values; ``extra`` adds further coordinates along the same dim,
-    as ``(name, values, attrs)``.
+    as ``(name, values, attrs)``. ``size(scene)`` is the dim's length without building its
+    values (the memory estimate asks it of scenes far too large to allocate); None: the
+    length of ``values(scene)``, for a dim whose length does not grow with N or realizations.
     """
 
     dim: str
     values: Callable[[Any], np.ndarray]
     attrs: dict[str, str]
     extra: tuple[tuple[str, Callable[[Any], np.ndarray], dict[str, str]], ...] = ()
+    size: Callable[[Any], int] | None = None
+
+    def length(self, scene) -> int:
+        """The length of the dim in a dataset of ``scene``."""
+        return int(self.size(scene)) if self.size is not None else len(self.values(scene))
 
 
 def _lattice(scene):
@@ -379,6 +400,22 @@ def _index(n) -> Callable[[Any], np.ndarray]:
     return lambda scene: np.arange(n(scene))
 
 
+def _rows(sc) -> int:
+    return sc.model.N
+
+
+def _cells(sc) -> int:
+    return sc.model.N**2
+
+
+def _bonds(sc) -> int:
+    return _lattice(sc).n_bonds
+
+
+def _lags(sc) -> int:
+    return sc.observe.velocity_correlation.max_lag + 1
+
+
 # the directions of velocity_correlation, in the order of its direction dim
 DIRECTIONS = ("y", "diag_p", "diag_m")
 
@@ -389,23 +426,23 @@ COORDINATES: dict[str, Coordinate] = {
             "realization",
             lambda sc: np.arange(sc.run.first_realization, sc.run.first_realization + sc.run.realizations),
             {"units": "1", "standard_name": "realization", "long_name": "global realization index"},
+            size=lambda sc: sc.run.realizations,
         ),
         Coordinate(
             "row",
-            _index(lambda sc: sc.model.N),
+            _index(_rows),
             {"units": "1", "long_name": "row index n of the lattice, counted from the wound edge (n = 0)"},
+            size=_rows,
         ),
         Coordinate(
             "layer",
             lambda sc: np.array(sc.observe.traction.layers),
             {"units": "1", "long_name": "row index n of a traction layer"},
         ),
-        Coordinate(
-            "column", _index(lambda sc: sc.model.N), {"units": "1", "long_name": "column index m within the row"}
-        ),
+        Coordinate("column", _index(_rows), {"units": "1", "long_name": "column index m within the row"}, size=_rows),
         Coordinate(
             "cell",
-            _index(lambda sc: sc.model.N**2),
+            _index(_cells),
             {"units": "1", "long_name": "cell index n * N + m (row n, column m)"},
             extra=(
                 ("cell_row", lambda sc: _lattice(sc).cell_row, {"units": "1", "long_name": "row index n of the cell"}),
@@ -415,16 +452,19 @@ COORDINATES: dict[str, Coordinate] = {
                     {"units": "1", "long_name": "column index m of the cell"},
                 ),
             ),
+            size=_cells,
         ),
         Coordinate(
             "bond",
-            _index(lambda sc: _lattice(sc).n_bonds),
+            _index(_bonds),
             {"units": "1", "long_name": "bond index (n * 2 + family) * N + m (family 0: bond a, 1: bond b)"},
+            size=_bonds,
         ),
         Coordinate(
             "lag",
-            _index(lambda sc: sc.observe.velocity_correlation.max_lag + 1),
+            _index(_lags),
             {"units": "1", "long_name": "lag: a number of cells along Y or of bonds along a diagonal"},
+            size=_lags,
         ),
         Coordinate(
             "component",
@@ -446,6 +486,45 @@ COORDINATES: dict[str, Coordinate] = {
         ),
     )
 }
+
+
+def dim_size(dim: str, scene) -> int:
+    """The length of ``dim`` in a dataset of ``scene``: the observation times of ``t_<key>``, else its coordinate's."""
+    if dim.startswith("t_") and dim[2:] in OBSERVABLES and dim == time_dim(dim[2:]):
+        spec = scene.observe.spec(dim[2:])
+        return len(spec.times) if spec else 0
+    return COORDINATES[dim].length(scene)
+
+
+def variable_bytes(variable: Variable, scene) -> int:
+    """Bytes of ``variable``'s array in a dataset of ``scene``: the product of its dims' lengths times its itemsize."""
+    dtype = scene.run.precision if variable.dtype == RUN_PRECISION else variable.dtype
+    n = np.dtype(dtype).itemsize
+    for d in variable.dims:
+        n *= dim_size(d, scene)  # Python ints: exact for any size
+    return n
+
+
+def record_bytes(scene, *, timed_only: bool = False) -> dict[str, int]:
+    """Bytes of every observable ``scene`` enables, as its dataset holds the observable's variables.
+
+    Parameters
+    ----------
+    timed_only : bool
+        Count only the variables with a time dim (those recorded as one array per observation
+        time and stacked along it at the end); constant and untimed ones count 0.
+
+    Returns
+    -------
+    dict of str to int
+        Per enabled observable key, the sum of :func:`variable_bytes` over its variables.
+    """
+    out: dict[str, int] = {}
+    for key, o in OBSERVABLES.items():
+        if scene.observe.spec(key):
+            td = time_dim(key)
+            out[key] = sum(variable_bytes(v, scene) for v in o.variables if not timed_only or td in v.dims)
+    return out
 
 
 def row_velocity(v: np.ndarray) -> np.ndarray:

@@ -16,7 +16,7 @@ ALLOWED = {
     "integrators": set(),
     "drives": set(),
     "files": set(),
-    "memory": {"integrators", "params"},
+    "memory": {"integrators", "observables", "params"},  # records: each observable's bytes from the registry
     "lattice": set(),
     "model": {"drives", "kernels", "lattice", "params", "rng"},
     "observables": {"lattice", "params"},

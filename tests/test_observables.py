@@ -106,23 +106,29 @@ def _mapping(observe):
     }
 
 
-def test_dataset_follows_the_registry(tmp_path):
-    ds = membrane_nb.run(
-        _mapping(
-            {
-                "row_velocity": {"times": [0.5, 1.0]},
-                "order_parameter": {"every": 0.5},
-                "traction": {"layers": [1], "times": [1.0]},
-                "velocity_correlation": {"rows": [2, 5], "times": [1.0], "max_lag": 3},
-                "snapshot": {"times": [1.0]},
-                "network": True,
-                "final_state": True,
-            }
-        )
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+def test_dataset_follows_the_registry(tmp_path, precision):
+    mapping = _mapping(
+        {
+            "row_velocity": {"times": [0.5, 1.0]},
+            "order_parameter": {"every": 0.5},
+            "traction": {"layers": [1], "times": [1.0]},
+            "velocity_correlation": {"rows": [2, 5], "times": [1.0], "max_lag": 3},
+            "snapshot": {"times": [1.0]},
+            "network": True,
+            "final_state": True,
+        }
     )
+    mapping["run"]["precision"] = precision
+    ds = membrane_nb.run(mapping)
+    scene = membrane_nb.load_scene(mapping)
     for name, spec in obs.VARIABLES.items():
         assert name in ds, name
         assert ds[name].dims == spec.dims
+        # the declared dtype and the dims' sizes, from which the memory estimate counts its bytes
+        assert ds[name].dtype == (precision if spec.dtype == obs.RUN_PRECISION else spec.dtype), name
+        assert ds[name].nbytes == obs.variable_bytes(spec, scene), name
+        assert all(ds.sizes[d] == obs.dim_size(d, scene) for d in spec.dims), name
         assert ds[name].attrs == spec.attrs and ds[name].attrs["long_name"]
         # CF units: "1" (a pure number); the model scale, if any, in model_units (docs/model.md)
         assert ds[name].attrs["units"] == "1" and ds[name].attrs.get("model_units", "1") == spec.model_units
@@ -246,3 +252,43 @@ def test_a_toy_observable_is_one_registry_entry(tmp_path):
     from membrane_nb.scene import schema
 
     assert "row_velocity_y" not in schema()["observe"]
+
+
+def test_a_registered_observable_raises_the_memory_estimate_by_its_bytes():
+    """memory.estimate counts an observable from the registry: a new one is not left out."""
+    from membrane_nb.memory import estimate
+    from membrane_nb.params import Times
+
+    raw = {
+        "model": {"N": 64},
+        "run": {"t_end": 2.0, "dt": 0.5, "realizations": 8},
+        "observe": {"order_parameter": {"every": 0.5}},
+    }
+    before = estimate(membrane_nb.load_scene(raw))
+    big = obs.Variable("cell_toy", ("realization", "t_cell_toy", "cell", "component"), "a0", "a big toy variable")
+    pairs = obs.Variable("cell_toy_pairs", ("cell", "end"), "1", "a constant toy variable", "int32")
+    toy = obs.Observable(
+        key="cell_toy",
+        variables=(big, pairs),
+        needs=frozenset({"positions"}),
+        compute=lambda sample, spec: {},
+        spec=Times,
+        doc="a toy observable",
+        form="`{times: [...]}`",
+        constant=("cell_toy_pairs",),
+    )
+    obs.register(toy)
+    try:
+        scene = membrane_nb.load_scene({**raw, "observe": {**raw["observe"], "cell_toy": {"times": [1.0, 1.5, 2.0]}}})
+        after = estimate(scene)
+        by_key = obs.record_bytes(scene)
+    finally:
+        obs.unregister("cell_toy")
+    held = 8 * 3 * 64 * 64 * 2 * 8 + 64 * 64 * 2 * 4  # (R, T, cell, component) float64 + (cell, end) int32
+    stacked = 8 * 3 * 64 * 64 * 2 * 8  # the time-dependent one is also held as its per-time arrays
+    assert by_key == {"order_parameter": 8 * 5 * (64 + 1) * 8, "cell_toy": held}
+    assert after["records"] - before["records"] == held + stacked
+    # the peak grows by the records at the end, or by the run's records if scratch is the larger part
+    assert before["total"] + held <= after["total"] <= before["total"] + held + stacked
+    assert after["state"] == before["state"] and after["scratch"] == before["scratch"]
+    assert "cell_toy" not in obs.OBSERVABLES and estimate(membrane_nb.load_scene(raw)) == before
