@@ -15,7 +15,7 @@ import pytest
 import xarray as xr
 import yaml
 
-from membrane_nb import cli, params, scene
+from membrane_nb import cli, params, yamlfile
 from membrane_nb.params import MAX_TIMES, SceneError, short
 from membrane_nb.scene import load_scene, parse_assignment, parse_yaml, require_observables
 from membrane_nb.sweep import load_sweep, open_sweep, run_sweep
@@ -171,7 +171,7 @@ def test_aliases_count_what_they_repeat_and_are_refused_past_the_node_limit():
 
 
 def test_a_list_is_refused_while_it_is_composed_at_the_node_limit(monkeypatch):
-    monkeypatch.setattr(scene, "MAX_YAML_NODES", 1000)
+    monkeypatch.setattr(yamlfile, "MAX_YAML_NODES", 1000)  # the limit parse_yaml reads
     text = "times:\n" + "".join(f"  - {i}\n" for i in range(5000))
     # the root mapping, its key and its list are 3 nodes: item 997 (line 999) is the 1001st
     with pytest.raises(SceneError, match=r"^line 999: has more than 1000 YAML values .* written with every:"):

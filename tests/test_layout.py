@@ -31,7 +31,8 @@ ALLOWED = {
     "cuda": {"cuda", "integrators", "kernels", "params", "threads"},
     "result": {"params"},  # RunResult: what a run gives, before io makes it a dataset
     "io": {"files", "observables", "params", "result", "threads"},
-    "scene": {"params", "autodt", "observables"},
+    "yamlfile": {"params"},  # strict YAML and the files it is read from; knows nothing of scenes
+    "scene": {"params", "autodt", "observables", "yamlfile"},
     "autodt": {"dynamics", "integrators", "params", "state"},
     "stats": {"drives", "scene", "units"},
     "units": {"observables", "params"},  # UnitsError is a SceneError; to_model restores the units note

@@ -482,7 +482,7 @@ BUGS: tuple[Bug, ...] = (
     ),
     Bug(
         "aliases-counted-once",
-        "membrane_nb/scene.py",
+        "membrane_nb/yamlfile.py",
         "                self._count(self._sizes[anchor], event, alias=anchor)\n",
         "                self._count(1, event, alias=anchor)\n",
         "an alias counts one node, not its anchor's expanded size: an alias bomb is parsed in full",
