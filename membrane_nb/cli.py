@@ -233,7 +233,7 @@ def _run(args) -> int:
     try:
         with claim_output(out):  # from here to the rename, no other process writes this output
             return _run_claimed(args, scene, out, inputs)
-    except BaseException as exc:  # also an interruption while the claim is released, after the write
+    except BaseException as exc:  # an interruption after the output is whole, also while the claim is released
         if not getattr(exc, "kept_note", None) and not getattr(exc, "written", None) and completed_since(mark, out):
             note_on(exc, "written", str(out))
         raise
@@ -251,7 +251,7 @@ def _run_inputs(args):
 
 def _run_claimed(args, scene, out: str, inputs: list) -> int:
     from .checkpoint import CheckpointError
-    from .files import check_output_file, completed_since, completed_writes, note_on
+    from .files import check_output_file
     from .io import to_dataset, write_netcdf
     from .params import SceneError
     from .progress import bar
@@ -279,29 +279,23 @@ def _run_claimed(args, scene, out: str, inputs: list) -> int:
         discard(ckpt)
         return ds, path
 
-    mark = completed_writes()
-    try:
-        with bar(scene.name, enabled=_progress(args)) as report:
-            try:
-                plan = Plan(
-                    checkpoint=ckpt,
-                    checkpoint_every=args.checkpoint_every,
-                    continue_from=args.continue_from,
-                    progress=report,
-                    say=print,
-                    finish=write,
-                    finished_note=f"{out} had been written completely before",
-                )
-                ds, path = execute(scene, plan)
-            except CheckpointError as exc:
-                raise SceneError(f"{exc}; pass --fresh to discard it and start from t = 0") from None
-        for line in summary_lines(ds):
-            print(line)
-        print(f"wrote {path}")
-    except BaseException as exc:  # an interruption once the output is whole and in place says so
-        if not getattr(exc, "kept_note", None) and completed_since(mark, out):
-            note_on(exc, "written", str(out))
-        raise
+    with bar(scene.name, enabled=_progress(args)) as report:
+        try:
+            plan = Plan(
+                checkpoint=ckpt,
+                checkpoint_every=args.checkpoint_every,
+                continue_from=args.continue_from,
+                progress=report,
+                say=print,
+                finish=write,
+                finished_note=f"{out} had been written completely before",
+            )
+            ds, path = execute(scene, plan)
+        except CheckpointError as exc:
+            raise SceneError(f"{exc}; pass --fresh to discard it and start from t = 0") from None
+    for line in summary_lines(ds):
+        print(line)
+    print(f"wrote {path}")
     return 0
 
 

@@ -84,14 +84,11 @@ def _netcdf_ready(data: xr.Dataset | xr.DataTree) -> xr.Dataset | xr.DataTree:
     The store's completion marks (``point_done``) describe the store, not the results: ``open_sweep``
     leaves them out of a dataset, and they are left out of each group of a tree here too.
     """
+    from .sweep.combine import as_netcdf_strings
     from .sweep.zarrstore import DONE
 
     def fix(ds: xr.Dataset) -> xr.Dataset:
-        ds = ds.drop_vars(DONE, errors="ignore").drop_encoding()
-        strings = {n: v.astype(object) for n, v in ds.variables.items() if v.dtype.kind in "TU"}
-        return ds.assign_coords({n: v for n, v in strings.items() if n in ds.coords}).assign(
-            {n: v for n, v in strings.items() if n not in ds.coords}
-        )
+        return as_netcdf_strings(ds.drop_vars(DONE, errors="ignore").drop_encoding(), kinds="TU")
 
     if isinstance(data, xr.DataTree):
         return data.map_over_datasets(fix)

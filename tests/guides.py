@@ -92,12 +92,47 @@ def _workdir() -> Path:
     return d
 
 
+def user_env() -> dict[str, str]:
+    """The environment a guide's ``sh`` lines run in: a user's (no CUDA simulator), figures off screen."""
+    env = {**os.environ, "MPLBACKEND": "Agg", "PYTHONPATH": str(ROOT)}
+    env.pop("NUMBA_ENABLE_CUDASIM", None)  # the guides' commands run as a user's would
+    return env
+
+
+def run_block(b: Block, namespace: dict, env: dict[str, str], timeout: float | None = None) -> bool:
+    """Run one block in the current folder; False for a block that is output, not code.
+
+    ``yaml`` is parsed (and written to its file when marked ``as file``), ``python`` runs in
+    ``namespace`` with matplotlib off screen, each ``sh`` line runs in bash with ``env`` (at most
+    ``timeout`` seconds). Raises what the block raised; a failing ``sh`` line is a RuntimeError.
+    """
+    if b.lang == "yaml":
+        yaml.safe_load(b.code)
+        if b.mark == "as file":
+            Path(b.arg).write_text(b.code)
+    elif b.lang == "python":
+        import matplotlib
+
+        matplotlib.use("Agg")
+        exec(compile(b.code, b.where, "exec"), namespace)
+        import matplotlib.pyplot as plt
+
+        plt.close("all")
+    elif b.lang == "sh":
+        for cmd in (c for c in b.code.splitlines() if c.strip() and not c.lstrip().startswith("#")):
+            p = subprocess.run(["bash", "-c", cmd], capture_output=True, text=True, env=env, timeout=timeout)
+            if p.returncode != 0:
+                raise RuntimeError(f"`{cmd}` exited {p.returncode}: {(p.stderr or p.stdout).strip()[-400:]}")
+    else:
+        return False  # output or a diagram
+    return True
+
+
 def run_page(page: str, log=print) -> list[tuple[Block, str]]:
     """Run the blocks of ``page``; returns (block, problem) for each block that failed or lacks a reason."""
     problems = []
     work = _workdir()
-    env = {**os.environ, "MPLBACKEND": "Agg", "PYTHONPATH": str(ROOT)}
-    env.pop("NUMBA_ENABLE_CUDASIM", None)  # the guides' commands run as a user's would
+    env = user_env()
     namespace: dict = {"__name__": "__guide__"}
     cwd = os.getcwd()
     os.chdir(work)
@@ -110,27 +145,8 @@ def run_page(page: str, log=print) -> list[tuple[Block, str]]:
                 log(f"{b.where} {b.lang}: not run ({b.arg})")
                 continue
             try:
-                if b.lang == "yaml":
-                    yaml.safe_load(b.code)
-                    if b.mark == "as file":
-                        Path(b.arg).write_text(b.code)
-                elif b.lang == "python":
-                    import matplotlib
-
-                    matplotlib.use("Agg")
-                    exec(compile(b.code, b.where, "exec"), namespace)
-                    import matplotlib.pyplot as plt
-
-                    plt.close("all")
-                elif b.lang == "sh":
-                    for cmd in (c for c in b.code.splitlines() if c.strip() and not c.lstrip().startswith("#")):
-                        p = subprocess.run(["bash", "-c", cmd], capture_output=True, text=True, env=env)
-                        if p.returncode != 0:
-                            raise RuntimeError(
-                                f"`{cmd}` exited {p.returncode}: {(p.stderr or p.stdout).strip()[-400:]}"
-                            )
-                else:
-                    continue  # output or a diagram
+                if not run_block(b, namespace, env):
+                    continue
             except Exception as exc:  # every failing block is reported, then the page fails
                 problems.append((b, f"{type(exc).__name__}: {exc}"))
                 log(f"{b.where} {b.lang}: FAILED {type(exc).__name__}: {exc}")

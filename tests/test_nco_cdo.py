@@ -18,7 +18,6 @@ import subprocess
 from pathlib import Path
 
 import pytest
-import yaml
 
 from . import guides
 
@@ -51,8 +50,7 @@ def run_blocks(blocks: list[guides.Block], work: Path, namespace: dict, run_mark
 
     A block marked not run is left out unless its reason starts with one of ``run_marked``.
     """
-    env = {**os.environ, "MPLBACKEND": "Agg", "PYTHONPATH": str(guides.ROOT)}
-    env.pop("NUMBA_ENABLE_CUDASIM", None)
+    env = guides.user_env()
     problems = []
     cwd = os.getcwd()
     os.chdir(work)
@@ -61,18 +59,7 @@ def run_blocks(blocks: list[guides.Block], work: Path, namespace: dict, run_mark
             if b.mark == "not run" and not b.arg.startswith(tuple(run_marked) or ("\0",)):
                 continue
             try:
-                if b.lang == "yaml":
-                    yaml.safe_load(b.code)
-                    if b.mark == "as file":
-                        Path(b.arg).write_text(b.code)
-                elif b.lang == "python":
-                    exec(compile(b.code, b.where, "exec"), namespace)
-                elif b.lang == "sh":
-                    for cmd in (c for c in b.code.splitlines() if c.strip() and not c.lstrip().startswith("#")):
-                        p = subprocess.run(["bash", "-c", cmd], capture_output=True, text=True, env=env, timeout=600)
-                        if p.returncode != 0:
-                            why = (p.stderr or p.stdout).strip()[-600:]
-                            raise RuntimeError(f"`{cmd}` exited {p.returncode}: {why}")
+                guides.run_block(b, namespace, env, timeout=600)
             except Exception as exc:
                 problems.append(f"{b.where} ({b.lang}): {type(exc).__name__}: {exc}")
     finally:

@@ -364,7 +364,7 @@ def open_sweep(path: str | Path) -> xr.Dataset | xr.DataTree:
     engine = "zarr" if path.is_dir() or path.suffix == ".zarr" else "netcdf4"
     with xr.open_dataset(path, engine=engine) as root:
         tree = "sweep_groups" in root.attrs
-    fix = _as_netcdf_strings if engine == "zarr" else _labels_loaded
+    fix = as_netcdf_strings if engine == "zarr" else _labels_loaded
     if tree:
         return xr.open_datatree(path, engine=engine).map_over_datasets(fix)
     return fix(xr.open_dataset(path, engine=engine).drop_vars(DONE, errors="ignore"))
@@ -383,9 +383,12 @@ def _labels_loaded(ds: xr.Dataset) -> xr.Dataset:
     return ds
 
 
-def _as_netcdf_strings(ds: xr.Dataset) -> xr.Dataset:
-    """Strings of NumPy's ``StringDType`` (zarr-python's for format 3) as ``object``, as netCDF gives them."""
-    strings = {n: v.astype(object) for n, v in ds.variables.items() if v.dtype.kind == "T"}
+def as_netcdf_strings(ds: xr.Dataset, kinds: str = "T") -> xr.Dataset:
+    """Strings of the dtype ``kinds`` as ``object``, as netCDF gives them.
+
+    By default NumPy's ``StringDType`` (zarr-python's for format 3); ``"TU"`` also fixed-width ``str``.
+    """
+    strings = {n: v.astype(object) for n, v in ds.variables.items() if v.dtype.kind in kinds}
     if not strings:
         return ds
     return ds.assign_coords({n: v for n, v in strings.items() if n in ds.coords}).assign(
